@@ -70,3 +70,35 @@ def test_tangent_cell_with_turgor_and_contact():
     pb.pressure.p = 80e3
     u = _active_state(pb, m, 3e-9, rng, 1e-11)
     _check(pb, u, rng)
+
+
+def test_tangent_with_axis_point_constraint_active():
+    """The axis node's point constraint (apex pushed into the cap between Gauss points)."""
+    rng = np.random.default_rng(8)
+    m = flat_mesh([(60e-9, 1)], 120e-9, 6e-9, grading=1.3, near_width=15e-9)
+    pb = Problem(m, MaterialTable({1: Gel(2e-3 / 3e-29)}), Tip(20e-9, math.radians(15)))
+    u = _active_state(pb, m, 4e-9, rng, 1e-11)
+    pb.contact.axis_lam = 1e-3 * pb.contact.axis_eps * 4e-9
+    ev = _check(pb, u, rng)
+    assert pb.contact.axis_node == int(m.node_sets["apex"][0])
+    assert pb.contact.axis_t > 0                 # the point constraint is active
+    # the tip force includes the axis reaction
+    assert ev.force > pb.contact.axis_t
+
+
+def test_tangent_cell_with_film_contact_on_the_envelope():
+    """Sphere scene with the tip also pressing the envelope through a capsule film."""
+    rng = np.random.default_rng(9)
+    t_c = 12e-9
+    m = sphere_mesh(350e-9, 26e-9, t_c, h_near=6e-9, near_arc=30e-9, h_far=60e-9,
+                    d_theta_max=0.3, n_e=2, n_c=2)
+    mats = MaterialTable({0: NeoHookean(115e6, 0.3), 1: Gel(2e-3 / 3e-29)})
+    pb = Problem(m, mats, Tip(20e-9, math.radians(15)), pressure=80e3, film=2e-9)
+    pb.pressure.p = 80e3
+    u = _active_state(pb, m, t_c - 1e-9, rng, 1e-10)
+    pb.set_tip(pb.contact.z_apex)
+    pb.set_penalty(u)
+    ev = _check(pb, u, rng)
+    assert pb.film is not None and not pb.film_rigid
+    assert pb.film.n_active >= 1 and pb.film_force() > 0
+    assert ev.force > pb.film_force()           # the capsule's own contact adds to it

@@ -109,12 +109,12 @@ class Contact:
     """
 
     def __init__(self, assembler, tip: Tip, *, beta: float = 100.0, weights: str = "hat",
-                 r0: float = 0.0):
+                 r0: float = 0.0, edge_set: str = "contact"):
         self.asm = assembler
         self.tip = tip
-        self.edges = np.ascontiguousarray(assembler.mesh.edge_sets["contact"], dtype=np.int64)
+        self.edges = np.ascontiguousarray(assembler.mesh.edge_sets[edge_set], dtype=np.int64)
         if self.edges.shape[0] == 0:
-            raise ParameterError("the mesh has no 'contact' edges")
+            raise ParameterError(f"the mesh has no {edge_set!r} edges")
         self.snodes, self.sidx, self.gnodes, self.gpos = contact_groups(self.edges)
         self.emap = edge_map(assembler.pattern, self.edges)
         self.gmap = group_map(assembler.pattern, self.gnodes)
@@ -154,6 +154,16 @@ class Contact:
         self.eps = np.ones(ns)
         self.z_apex = np.inf
         self._sa, self._ca = math.sin(tip.half_angle), math.cos(tip.half_angle)
+        # the axis node: a point constraint (its weighted gap has almost no weight at r = 0,
+        # and a curved gel surface can bulge into the cap between the edge's Gauss points)
+        n0 = int(self.snodes[0])
+        self.axis_node = n0 if abs(float(X[n0, 0])) < 1e-12 * max(1.0, float(np.abs(X).max())) \
+            else -1
+        self.axis_lam = 0.0
+        self.axis_eps = 0.0
+        self.axis_t = 0.0
+        self.axis_gap = 0.0
+        self.last_force = 0.0
 
     def set_penalty(self, diag: np.ndarray) -> None:
         """``eps_s = beta * max(K_rr, K_zz)_s / A_s`` from the current tangent diagonal."""
@@ -161,6 +171,9 @@ class Contact:
         eps = self.beta * k / self.area
         eps = np.where(eps > 0, eps, eps[eps > 0].max() if np.any(eps > 0) else 1.0)
         self.eps = np.ascontiguousarray(eps)
+        if self.axis_node >= 0:
+            kz = abs(float(diag[2 * self.axis_node + 1]))
+            self.axis_eps = self.beta * (kz if kz > 0 else float(k.max()))
 
     def __call__(self, u, R, data, mode):
         """Add the contact energy/residual/tangent; return (energy, force on the tip)."""
@@ -170,11 +183,43 @@ class Contact:
             self.lam, self.eps, self.gmap, self.emap, R, data, mode, self.pres, self.gap,
             self._G, self._dG, self.kscale, self.r0)
         self.n_active = int(nact)
+        if self.axis_node >= 0:
+            e_ax, f_ax = self._axis_term(u, R, data, mode)
+            e += e_ax
+            fz += f_ax
+        self.last_force = float(fz)
         return e, fz
+
+    def _axis_term(self, u, R, data, mode):
+        """AL point constraint of the axis node: gap ``z_apex - z >= 0`` (the tip's normal is
+        -z on the axis), force ``t = max(0, lam - eps g)``, energy ``(t^2 - lam^2) / (2 eps)``."""
+        a = self.axis_node
+        z = float(self.asm.X[a, 1] + u[2 * a + 1])
+        g = self.z_apex - z
+        eps, lam = self.axis_eps, self.axis_lam
+        self.axis_gap = g
+        t = lam - eps * g
+        if t <= 0.0 or eps <= 0.0:
+            self.axis_t = 0.0
+            return (-lam * lam / (2.0 * eps) if eps > 0 else 0.0), 0.0
+        self.axis_t = t
+        if mode >= 1:
+            R[2 * a + 1] += t
+        if mode >= 2:
+            data[self.asm.pattern.diag[2 * a + 1]] += eps
+        return (t * t - lam * lam) / (2.0 * eps), t
+
+    def state(self):
+        """The multipliers (to restore after a failed increment)."""
+        return self.lam.copy(), self.axis_lam
+
+    def restore(self, state) -> None:
+        self.lam[:], self.axis_lam = state[0], state[1]
 
     def update_multipliers(self) -> None:
         """Uzawa step: lambda <- max(0, lambda + eps g), from the last evaluation."""
         self.lam[:] = self.pres
+        self.axis_lam = self.axis_t
 
     def contact_radius(self, u) -> float:
         """Largest current radius of an active surface node (0 if none) [m]."""
@@ -186,4 +231,17 @@ class Contact:
 
     def max_penetration(self) -> float:
         act = self.pres > 0
-        return float(max(0.0, -self.gap[act].min())) if act.any() else 0.0
+        pen = float(max(0.0, -self.gap[act].min())) if act.any() else 0.0
+        if self.axis_t > 0:
+            pen = max(pen, -self.axis_gap)
+        return pen
+
+
+def film_tip(tip: Tip, h: float) -> Tip:
+    """The tip's outward offset surface at distance ``h`` (a sphere-capped cone of radius
+    ``R_t + h``, same half-angle, apex ``h`` lower): the face on which the envelope meets the
+    tip through a capsule film of thickness ``h``. Exact: offsetting a C1 cap-and-cone profile
+    offsets the cap to a concentric sphere and the flank to a parallel line."""
+    if not h > 0:
+        raise ParameterError("the capsule film thickness must be positive")
+    return Tip(R_t=tip.R_t + h, half_angle=tip.half_angle)

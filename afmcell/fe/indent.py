@@ -54,6 +54,10 @@ class IndentOptions:
     rezone: object = None            # rezone.RezoneOptions or None (defaults)
     curvature_tangent: float = 1.0   # scale of the contact's cap-curvature tangent term
     contact_r0: float = 0.0          # m; gap weights 2 pi (R + r0) dS (0: reference area)
+    # m; > 0: the tip also meets the capsule's bonded face ('interface' edges: the envelope, or
+    # the rigid base) through a squeezed capsule film of this thickness (0: off)
+    film: float = 0.0
+    axis_point: bool = True          # point constraint of the capsule's axis node on the tip
 
 
 @dataclass
@@ -94,12 +98,27 @@ class Problem:
     """Elements + extra terms + contact of one mesh; ``evaluate(u, mode)`` for Newton."""
 
     def __init__(self, mesh, materials, tip: Tip, *, pressure: float = 0.0, beta: float = 100.0,
-                 kscale: float = 1.0, r0: float = 0.0):
-        from .contact import contact_groups
-        groups = contact_groups(mesh.edge_sets["contact"])[2]
-        self.asm = Assembler(mesh, materials, extra_groups=[groups])
+                 kscale: float = 1.0, r0: float = 0.0, film: float = 0.0,
+                 axis_point: bool = True):
+        from .contact import contact_groups, film_tip
+        groups = [contact_groups(mesh.edge_sets["contact"])[2]]
+        iface = mesh.edge_sets.get("interface", np.zeros((0, 3), np.int64))
+        use_film = film > 0 and iface.shape[0] > 0
+        if use_film:
+            groups.append(contact_groups(iface)[2])
+        self.asm = Assembler(mesh, materials, extra_groups=groups)
         self.contact = Contact(self.asm, tip, beta=beta, r0=r0)
         self.contact.kscale = float(kscale)
+        if not axis_point:
+            self.contact.axis_node = -1
+        self.film = None                 # tip against the bonded face through the film
+        self.film_h = float(film)
+        self.film_rigid = False          # the bonded face is the (fixed) rigid base
+        if use_film:
+            self.film = Contact(self.asm, film_tip(tip, film), beta=beta, edge_set="interface")
+            self.film.kscale = float(kscale)
+            fixed_nodes = np.concatenate([mesh.node_sets["bottom"]])
+            self.film_rigid = bool(np.all(np.isin(iface.ravel(), fixed_nodes)))
         self.pressure = None
         if pressure and mesh.edge_sets["pressure"].shape[0]:
             from .pressure import FollowerPressure  # H4b (kernels.py section 3)
@@ -124,8 +143,42 @@ class Problem:
             D = a.data if a.data is not None else np.zeros(1)
             ec, f = self.contact(u, R, D, mode)
             e += ec
+            if self.film is not None and not self.film_rigid:
+                ef, ff = self.film(u, R, D, mode)
+                e += ef
+                f += ff
             self.t_contact += time.perf_counter() - t0
         return Evaluation(e, a.R, a.data, 0, a.jmin, f)
+
+    def contacts(self):
+        return [c for c in (self.contact, self.film) if c is not None]
+
+    def set_tip(self, z_apex: float) -> None:
+        self.contact.z_apex = z_apex
+        if self.film is not None:
+            self.film.z_apex = z_apex - self.film_h
+
+    def set_penalty(self, u) -> None:
+        diag = self.tangent_diag(u)
+        for c in self.contacts():
+            c.set_penalty(diag)
+
+    def state(self):
+        return [c.state() for c in self.contacts()]
+
+    def restore(self, state) -> None:
+        for c, s_ in zip(self.contacts(), state):
+            c.restore(s_)
+
+    def update_multipliers(self) -> None:
+        for c in self.contacts():
+            c.update_multipliers()
+
+    def film_force(self) -> float:
+        """Force carried by the tip-face contact through the film (last evaluation) [N]."""
+        if self.film is None or self.film_rigid:
+            return 0.0
+        return float(self.film.last_force)
 
     def tangent_diag(self, u) -> np.ndarray:
         """Diagonal of the element (+pressure) tangent at ``u``, no contact, no constraints."""
@@ -163,7 +216,8 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
     if depths.ndim != 1 or depths.size == 0 or np.any(np.diff(depths) <= 0) or depths[0] <= 0:
         raise ParameterError("depths must be a non-empty increasing list of positive depths")
     pb = Problem(mesh, materials, tip, pressure=pressure, beta=opts.beta,
-                 kscale=opts.curvature_tangent, r0=opts.contact_r0)
+                 kscale=opts.curvature_tangent, r0=opts.contact_r0, film=opts.film,
+                 axis_point=opts.axis_point)
     fac = get_solver(opts.solver)
     timings = pb.asm.timings
     nopt = opts.newton
@@ -195,7 +249,7 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
     z_surf = float(mesh.nodes[a, 1] + u[2 * a + 1])
     # --- indentation
     pb.contact_on = True
-    pb.contact.z_apex = z_surf
+    pb.set_tip(z_surf)
     edges = mesh.edge_sets["contact"]
     h_surf = float(np.min(np.hypot(*(mesh.nodes[edges[:, 2]] - mesh.nodes[edges[:, 0]]).T)))
     step = opts.first_step or 0.25 * h_surf
@@ -203,7 +257,10 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
     d = 0.0
     out_d, out_f = [], []
     path = {k: [] for k in ("depth", "force", "iterations", "al", "min_J", "step", "radius",
-                            "penetration")}
+                            "penetration", "film_force")}
+    z_base = None                    # rigid base under the film: the depth it stops at
+    if pb.film is not None and pb.film_rigid:
+        z_base = float(mesh.nodes[pb.film.snodes[0], 1])
     eig = []
     rezones = []
     d_rz = 0.0
@@ -226,7 +283,7 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
                 ok = True
                 break
             f_old = f
-            pb.contact.update_multipliers()
+            pb.update_multipliers()
         else:
             ok = True  # accept after al_max updates; note it
             warnings.append(f"AL updates did not settle at depth {dn:.4g} m")
@@ -254,7 +311,8 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
                                        old[0].asm.quad, old[0].contact.snodes,
                                        old[0].contact.sidx)
             pb = Problem(new_mesh, materials, tip, pressure=pressure, beta=opts.beta,
-                         kscale=opts.curvature_tangent, r0=opts.contact_r0)
+                         kscale=opts.curvature_tangent, r0=opts.contact_r0, film=opts.film,
+                 axis_point=opts.axis_point)
             timings = pb.asm.timings
             if pb.pressure is not None:
                 pb.pressure.p = pressure
@@ -262,8 +320,8 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
                 pb.pressure(np.zeros_like(un), R, np.zeros(pb.asm.pattern.nnz), 1)
                 ext_scale = np.abs(R)
             pb.contact_on = True
-            pb.contact.z_apex = z_surf - d
-            pb.contact.set_penalty(pb.tangent_diag(un))
+            pb.set_tip(z_surf - d)
+            pb.set_penalty(un)
             pb.contact.lam[:] = lam
             ok, ut, ev, st, n_it, _ = solve_at(un, None, d)
             iters += n_it
@@ -306,12 +364,16 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
         dn = min(d + step, target)
         if target - dn < 0.05 * step:
             dn = target
+        if z_base is not None and z_surf - dn - opts.film <= z_base:
+            status = (f"the tip reached the rigid base through the {opts.film:.3g} m capsule "
+                      f"film at depth {d:.4g} m")
+            break
         if (opts.rezone_every and d - d_rz >= opts.rezone_every
                 and len(rezones) < opts.rezone_max):
             do_rezone()
-        pb.contact.set_penalty(pb.tangent_diag(u))
-        lam_saved = pb.contact.lam.copy()
-        pb.contact.z_apex = z_surf - dn
+        pb.set_penalty(u)
+        lam_saved = pb.state()
+        pb.set_tip(z_surf - dn)
         # predictor: linear extrapolation of the last increment
         ok = False
         ut = u.copy()
@@ -326,7 +388,7 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
         iters += n_it
         if not ok:
             n_fail += 1
-            pb.contact.lam[:] = lam_saved
+            pb.restore(lam_saved)
             step *= opts.cut
             if (opts.rezone_stall and step < opts.rezone_stall * h_surf and d > d_rz
                     and len(rezones) < opts.rezone_max):
@@ -344,7 +406,8 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
         for key, val in (("depth", d), ("force", ev.force), ("iterations", n_it), ("al", k_al),
                          ("min_J", ev.jmin), ("step", dn - d_prev),
                          ("radius", pb.contact.contact_radius(u)),
-                         ("penetration", pb.contact.max_penetration())):
+                         ("penetration", pb.contact.max_penetration()),
+                         ("film_force", pb.film_force())):
             path[key].append(val)
         if opts.eig_every and n_inc % opts.eig_every == 0:
             evk = pb.evaluate(u, 2)

@@ -21,6 +21,10 @@ flat scene, exact circles in the spherical one), so the geometry is quadratic (i
   ordered from the axis outward; each edge's first node is the one nearer the axis.
 - ``edge_sets['pressure']``: the envelope's inner face (spherical scene; empty ``(0, 3)``
   otherwise), ordered from the apex side outward.
+- ``edge_sets['interface']``: the bottom face of the capsule (where it is bonded to the
+  envelope, or to the rigid base of a flat scene), ordered from the axis outward like
+  'contact'; empty when there is no capsule. The tip meets it through the squeezed capsule film
+  (fe/contact.py, ``film``).
 - Normal convention for every edge set: with ``x(xi)`` the quadratic edge from its first to its
   last node, ``n = (-dz/dxi, dr/dxi) / |dx/dxi|`` (the tangent turned +90 degrees). For
   'contact' ``n`` is the outward normal of the body (it points toward the tip). For 'pressure'
@@ -72,7 +76,7 @@ class Mesh:
                           for k, v in self.edge_sets.items()}
         for key in ("axis", "bottom", "sym_z", "apex"):
             self.node_sets.setdefault(key, np.zeros(0, np.int64))
-        for key in ("contact", "pressure"):
+        for key in ("contact", "pressure", "interface"):
             self.edge_sets.setdefault(key, np.zeros((0, 3), np.int64))
 
     @property
@@ -279,6 +283,11 @@ def flat_mesh(layers, width: float, h_near: float, *, grading: float = 1.15,
     top_row = (2 * n2) * w + np.arange(w)
     contact = np.stack([top_row[0:-1:2], top_row[1::2], top_row[2::2]], axis=1)
     thickness = float(z_c[-1])
+    interface = np.zeros((0, 3), np.int64)
+    if any(m == MAT_CAPSULE for _, m, *_ in layers):
+        e0 = int(np.nonzero(emat == MAT_CAPSULE)[0][0])     # first capsule element row
+        row = (2 * e0) * w + np.arange(w)
+        interface = np.stack([row[0:-1:2], row[1::2], row[2::2]], axis=1)
     meta = {"geometry": "flat", "width": float(width), "height": thickness,
             "h_near": float(h_near), "z_top": thickness,
             "layers": [(float(t), int(m)) for t, m, *_ in layers]}
@@ -286,7 +295,7 @@ def flat_mesh(layers, width: float, h_near: float, *, grading: float = 1.15,
                 node_sets={"axis": np.arange(0, nodes.shape[0], w),
                            "bottom": np.arange(w),
                            "apex": np.array([top_row[0]])},
-                edge_sets={"contact": contact}, meta=meta)
+                edge_sets={"contact": contact, "interface": interface}, meta=meta)
 
 
 def sphere_mesh(R: float, t_e: float, t_c: float, *, h_near: float = 2e-9,
@@ -369,6 +378,10 @@ def sphere_mesh(R: float, t_e: float, t_c: float, *, h_near: float = 2e-9,
     outer, inner = ids[-1], ids[0]
     contact = np.stack([outer[0:-1:2], outer[1::2], outer[2::2]], axis=1)
     pressure = np.stack([inner[0:-1:2], inner[1::2], inner[2::2]], axis=1)
+    interface = np.zeros((0, 3), np.int64)
+    if t_c > 0:
+        row = ids[2 * n_env]
+        interface = np.stack([row[0:-1:2], row[1::2], row[2::2]], axis=1)
     if support == "bottom":
         jfix = 2 * n_env                               # the envelope's outer face and up
         cols = np.nonzero(tt >= theta_s - 1e-12)[0]
@@ -384,7 +397,8 @@ def sphere_mesh(R: float, t_e: float, t_c: float, *, h_near: float = 2e-9,
     return Mesh(nodes, elems, mat,
                 node_sets={"axis": np.sort(axis), "bottom": np.sort(bottom), "sym_z": sym,
                            "apex": np.array([outer[0]])},
-                edge_sets={"contact": contact, "pressure": pressure}, meta=meta)
+                edge_sets={"contact": contact, "pressure": pressure, "interface": interface},
+                meta=meta)
 
 
 def sphere_volumes(R: float, t_e: float, t_c: float, support: str = "bottom") -> dict:

@@ -70,6 +70,8 @@ class SceneSpec:
     #                                     on a stall (step cut below 2 % of the surface element)
     curvature_tangent: float = 1.0      # scale of the contact's cap-curvature tangent term;
     #                                     0 = modified Newton, more robust in deep runs
+    film: float = 0.0                   # m; > 0: the tip meets the envelope (or base) through
+    #                                     a squeezed capsule film this thick (fe/contact.py)
 
     def __post_init__(self):
         if self.geometry not in ("sphere", "flat"):
@@ -99,6 +101,8 @@ class SceneSpec:
             raise ParameterError("max_step must be positive")
         if not self.rezone_every >= 0:
             raise ParameterError("rezone_every must be >= 0 (0: no rezoning)")
+        if not self.film >= 0:
+            raise ParameterError("film must be >= 0 (0: no tip-envelope contact)")
         if not 0.0 <= self.curvature_tangent <= 1.0:
             raise ParameterError("curvature_tangent must lie in [0, 1]")
 
@@ -289,6 +293,8 @@ def simulate(spec: SceneSpec, *, progress=None, keep_u: bool = True) -> SimResul
         kw["max_step"] = float(spec.max_step)
     if spec.curvature_tangent != 1.0:
         kw["curvature_tangent"] = float(spec.curvature_tangent)
+    if spec.film > 0:
+        kw["film"] = float(spec.film)
     if spec.rezone_every > 0:
         from .rezone import RezoneOptions
         kw.update(rezone_every=float(spec.rezone_every), rezone_stall=0.02,

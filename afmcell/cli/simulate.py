@@ -103,6 +103,9 @@ def _write_csv(path, depth, f_contact, f_dl, header):
 @click.option("--solver", default="auto", show_default=True, help="auto | scipy | pardiso")
 @click.option("--max-step", type=Quantity("m", positive=True), default=None,
               help="largest depth increment of the solver [default: 4 surface elements]")
+@click.option("--film", type=Quantity("m", nonnegative=True), default=None,
+              help="capsule film through which the tip meets the envelope (0: off) "
+                   "[default: min(4nm, tc/10); docs/fe_solver.md]")
 @click.option("--wall-limit", type=Quantity("s", positive=True), default="600s",
               show_default=True, help="stop (with a status) after this wall time")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, writable=True), default=None,
@@ -115,7 +118,7 @@ def _write_csv(path, depth, f_contact, f_dl, header):
 @click.option("--debye-length", type=Quantity("m", positive=True), default=None,
               help="Debye length for Eq. (20) [default: the medium's, else 100 nm]")
 def simulate(geometry, t_c, t_e, R, E_e, nu, p, N, chi, z0, C0, c0_text, R_t, half_angle,
-             depth, steps, mesh_text, support, solver, max_step, wall_limit, output, as_json,
+             depth, steps, mesh_text, support, solver, max_step, film, wall_limit, output, as_json,
              plot, with_double_layer, sigma_c, debye_length):
     """Finite-element indentation of a capsule-coated cell by a sphere-capped cone."""
     from ..fe.scenes import SceneSpec, double_layer_eq20, simulate as run
@@ -125,7 +128,7 @@ def simulate(geometry, t_c, t_e, R, E_e, nu, p, N, chi, z0, C0, c0_text, R_t, ha
     spec = SceneSpec(geometry=geometry, t_c=t_c, t_e=t_e, R=R, E_e=E_e, nu=nu, p=p, N=N,
                      chi=chi, z0=z0, C0=C0, c0=c0, R_t=R_t, half_angle=half_angle,
                      depth=depth, steps=steps, mesh=_mesh_choice(mesh_text), support=support,
-                     solver=solver, max_step=max_step, wall_limit=wall_limit)
+                     solver=solver, max_step=max_step, wall_limit=wall_limit, film=film)
     prog = _Progress(depth, enabled=True)
     try:
         res = run(spec, progress=prog)

@@ -365,8 +365,9 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
         if target - dn < 0.05 * step:
             dn = target
         if z_base is not None and z_surf - dn - opts.film <= z_base:
-            status = (f"the tip reached the rigid base through the {opts.film:.3g} m capsule "
-                      f"film at depth {d:.4g} m")
+            # a physical end, not a failure: nothing lies deeper than the rigid base
+            warnings.append(f"the tip reached the rigid base through the {opts.film * 1e9:.3g} nm "
+                            f"capsule film at depth {d:.4g} m: the curve ends there")
             break
         if (opts.rezone_every and d - d_rz >= opts.rezone_every
                 and len(rezones) < opts.rezone_max):

@@ -29,6 +29,12 @@ from .. import params as _params
 from ..errors import ConvergenceError, NoEquilibriumError, ParameterError
 from . import mesh as _mesh
 
+#: the default capsule film between the tip and the envelope [m] (docs/fe_solver.md, "Stage
+#: III"): the last few nm of gel under the apex, squeezed toward its dry thickness (0.1-0.3 nm
+#: for Table 1), are not resolved by the mesh; the Stage III slope does not depend on it (2 vs
+#: 5 nm: within 1.5 %), the onset moves by the film thickness.
+DEFAULT_FILM = 4e-9
+
 # mesh presets: element size at the tip [m], growth factors, envelope layers
 MESH_PRESETS = {
     "coarse": dict(h_near=6e-9, grading=1.3, radial_grading=1.35, n_e=2, h_far=60e-9),
@@ -70,8 +76,9 @@ class SceneSpec:
     #                                     on a stall (step cut below 2 % of the surface element)
     curvature_tangent: float = 1.0      # scale of the contact's cap-curvature tangent term;
     #                                     0 = modified Newton, more robust in deep runs
-    film: float = 0.0                   # m; > 0: the tip meets the envelope (or base) through
-    #                                     a squeezed capsule film this thick (fe/contact.py)
+    film: float | None = None           # m; the tip meets the envelope (or base) through a
+    #                                     squeezed capsule film this thick (fe/contact.py);
+    #                                     None: min(4 nm, t_c / 10); 0: off
 
     def __post_init__(self):
         if self.geometry not in ("sphere", "flat"):
@@ -101,10 +108,21 @@ class SceneSpec:
             raise ParameterError("max_step must be positive")
         if not self.rezone_every >= 0:
             raise ParameterError("rezone_every must be >= 0 (0: no rezoning)")
-        if not self.film >= 0:
+        if self.film is not None and not self.film >= 0:
             raise ParameterError("film must be >= 0 (0: no tip-envelope contact)")
+        if self.film is not None and self.t_c > 0 and self.film >= 0.5 * self.t_c:
+            raise ParameterError("the capsule film must be thinner than half the capsule")
         if not 0.0 <= self.curvature_tangent <= 1.0:
             raise ParameterError("curvature_tangent must lie in [0, 1]")
+
+    @property
+    def film_thickness(self) -> float:
+        """The film through which the tip meets the envelope [m] (0: none)."""
+        if self.t_c == 0:
+            return 0.0
+        if self.film is None:
+            return min(DEFAULT_FILM, 0.1 * self.t_c)
+        return float(self.film)
 
     def with_(self, **kw) -> "SceneSpec":
         return replace(self, **kw)
@@ -113,6 +131,7 @@ class SceneSpec:
         d = asdict(self)
         d["half_angle_deg"] = math.degrees(self.half_angle)
         d["angle_convention"] = "half-angle of the cone (axis to flank)"
+        d["film_thickness"] = self.film_thickness
         return d
 
 
@@ -254,7 +273,8 @@ class SimResult:
                 "curve": {"depth_m": [float(x) for x in self.depth],
                           "force_N": [float(x) for x in self.force]},
                 "increments_path": {k: [float(x) for x in np.asarray(self.path[k])]
-                                    for k in ("depth", "force") if k in self.path}}
+                                    for k in ("depth", "force", "film_force")
+                                    if k in self.path}}
 
 
 def _depth_targets(spec: SceneSpec) -> np.ndarray:
@@ -293,8 +313,8 @@ def simulate(spec: SceneSpec, *, progress=None, keep_u: bool = True) -> SimResul
         kw["max_step"] = float(spec.max_step)
     if spec.curvature_tangent != 1.0:
         kw["curvature_tangent"] = float(spec.curvature_tangent)
-    if spec.film > 0:
-        kw["film"] = float(spec.film)
+    if spec.film_thickness > 0:
+        kw["film"] = spec.film_thickness
     if spec.rezone_every > 0:
         from .rezone import RezoneOptions
         kw.update(rezone_every=float(spec.rezone_every), rezone_stall=0.02,

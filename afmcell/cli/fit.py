@@ -1,4 +1,5 @@
-"""`afmcell fit CURVE [CURVE...]`: stages, Stage I double-layer fit, classic contact fit.
+"""`afmcell fit CURVE [CURVE...]`: stages, Stage I double-layer fit, classic contact fit, and
+the Stage II/III fit of t_c, N, p, E_e (``--fix``, ``--prior``, ``--cell-radius``).
 
 Writes ``<name>.json`` (the FitResult contract, docs/json.md) and ``<name>.png`` into
 ``--out-dir`` (default: the current directory); a file with several curves (a map) writes
@@ -28,12 +29,13 @@ def _fmt(value, unit, scale=1.0, uname=None, digits=4):
 
 
 _SHOW = {"sigma_c": (1.0, "C/m^2"), "lambda_D": (1e-9, "nm"), "contact_point": (1e-9, "nm"),
-         "E_hertz": (1e3, "kPa"), "k_III": (1.0, "N/m"), "t_c": (1e-9, "nm")}
+         "E_hertz": (1e3, "kPa"), "k_III": (1.0, "N/m"), "t_c": (1e-9, "nm"),
+         "N": (1.0, "m^-3"), "p": (1e3, "kPa"), "E_e": (1e6, "MPa")}
 
 
 def _param_line(name, p):
     key = "contact_point" if name.startswith("contact_point") else \
-        ("E_hertz" if name.startswith("E_") else name)
+        ("E_hertz" if name.startswith("E_") and name != "E_e" else name)
     scale, uname = _SHOW.get(key, (1.0, p.unit))
     if p.status in ("fitted", "fixed"):
         err = f" ± {p.stderr / scale:.2g}" if p.stderr is not None else ""
@@ -86,6 +88,20 @@ def _header() -> str:
             f"{'sigma_c [C/m^2]':>22} {'E_hertz[kPa]':>10}")
 
 
+def _pairs(items, option, current):
+    """``NAME=VALUE`` strings -> a dict (values keep their units; FitSettings parses them)."""
+    if not items:
+        return None
+    out = dict(current or {})
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise UsageError(f"{option} expects NAME=VALUE with a unit, e.g. "
+                             f"{option} E_e=115MPa; got {item!r}")
+        out[name.strip()] = value.strip()
+    return out
+
+
 @click.command("fit")
 @click.argument("curves", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("-o", "--out-dir", type=click.Path(file_okay=False), default=None,
@@ -126,12 +142,25 @@ def _header() -> str:
 @click.option("--model-contact/--no-model-contact", default=None,
               help="Without Stage I, locate the contact by the capsule-model fit "
                    "[default on; docs/segmentation.md].")
+@click.option("--fix", "fix", multiple=True, metavar="NAME=VALUE",
+              help="Stages II/III: fix a parameter with its unit, e.g. --fix E_e=115MPa "
+                   "(t_c, N, p, E_e; repeatable).")
+@click.option("--prior", "prior", multiple=True, metavar="NAME=LO:HI",
+              help="Stages II/III: a uniform prior range with units, e.g. "
+                   "--prior p=50kPa:150kPa (repeatable).")
+@click.option("--cell-radius", type=Quantity("m", positive=True), default=None,
+              help="Cell radius R for the envelope, e.g. 350nm [default 350 nm, Table 1].")
+@click.option("--stage23/--no-stage23", default=None,
+              help="Fit t_c, N, p, E_e on Stages II/III [default on].")
+@click.option("--profile", "profile", is_flag=True, default=None,
+              help="Stages II/III: profile-likelihood intervals too (slower).")
 @click.option("--x-unit", default=None, help="Plain files without header: unit of column 1.")
 @click.option("--y-unit", default=None, help="Plain files without header: unit of column 2.")
 def fit(curves, out_dir, as_json, no_plot, settings_file, spring_constant, sensitivity,
         tip_radius, half_angle, medium, ionic_strength, debye_length, tip_charge, eps_r,
         lambda_free, model,
-        contact_model, contact_depth_min, contact_depth_max, model_contact, x_unit, y_unit):
+        contact_model, contact_depth_min, contact_depth_max, model_contact, fix, prior,
+        cell_radius, stage23, profile, x_unit, y_unit):
     """Fit one or more curve files: stages I/II/III, the double-layer force, a contact model.
 
     The tip angle is always the HALF-angle of the cone.
@@ -145,7 +174,9 @@ def fit(curves, out_dir, as_json, no_plot, settings_file, spring_constant, sensi
                    spring_constant=spring_constant, lambda_free=lambda_free,
                    sigma_t=tip_charge, eps_r=eps_r,
                    contact_depth_min=contact_depth_min, contact_depth_max=contact_depth_max,
-                   model_contact=model_contact)
+                   model_contact=model_contact, cell_radius=cell_radius, stage23=stage23,
+                   stage23_profile=profile, fix=_pairs(fix, "--fix", st.fix),
+                   priors=_pairs(prior, "--prior", st.priors))
     st = st.with_(**changes)
     if contact_model is not None:
         from dataclasses import replace

@@ -3,7 +3,9 @@
 ``fit_curve(curve, settings)``: preprocess (afmcell.preprocess.run_pipeline), segment into
 Stages I/II/III (afmcell.preprocess.segment), re-reference the separation to the detected
 contact, fit the double-layer force on Stage I (afmcell.fitting.stage1), a classic contact
-model on Stage II (optional), and assemble the JSON contract.
+model on Stage II (optional), Stages II/III for ``t_c``, ``N``, ``p``, ``E_e`` (the FE envelope
+table in series with the analytic gel capsule, afmcell.fitting._stage23_fit), and assemble
+the JSON contract.
 
 ``fit_file(path, settings, **overrides)``: one FitResult per curve of the file, streamed (a
 map file yields one per pixel). ``overrides`` go to the reader (spring constant, sensitivity,
@@ -32,7 +34,7 @@ from ..preprocess.segment import Segmentation, SegmentOptions, segment
 from .results import CurveData, FitResult, ParamResult, StageResult, versions
 from .settings import FitSettings
 from .stage1 import fit_stage1
-from . import _model_contact, _prep
+from . import _model_contact, _prep, _stage23_fit
 
 
 def _stage_results(seg: Segmentation, x_c: float) -> tuple:
@@ -244,6 +246,20 @@ def fit_curve(curve: Curve, settings: FitSettings | None = None) -> FitResult:
     warnings.extend(cfit.get("warnings", []))
     correlations = dict(fit1.correlations)
     correlations.update(cfit.get("correlations", {}))
+
+    # --- Stages II/III: t_c, N, p, E_e (docs/inversion.md)
+    p23, m23, c23, r23, w23 = _stage23_fit.run(curve=curve, settings=st, stages=stages, xr=xr,
+                                               F=F, noise=noise, R_t=R_t, half_angle=alpha,
+                                               fit1=fit1)
+    if "gel" not in m23 and params["t_c"].status == "fitted":
+        p23.pop("t_c", None)        # no Stage II/III fit ran: the model-based contact's t_c
+    params.update(p23)
+    models.update(m23)
+    curves.update({k: CurveData(*_downsample(np.asarray(v.x), np.asarray(v.y),
+                                             st.max_curve_points), label=v.label)
+                   for k, v in c23.items()})
+    correlations.update(r23)
+    warnings.extend(w23)
 
     resolved = method != "force-threshold" and (method != "model" or mc.precise)
     quality = {"noise_rms": noise, "contact_resolved": resolved,

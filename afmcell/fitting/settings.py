@@ -21,12 +21,42 @@ from ..physics.double_layer import MODELS as STAGE1_MODELS
 from ..units import parse_quantity
 
 CONTACT_MODELS = ("hertz", "cone", "sphere", "capped-cone")
+STAGE23_NAMES = ("t_c", "N", "p", "E_e")
+
+
+def _stage23_value(name, v):
+    return PARAMS[name].parse(v) if isinstance(v, str) else PARAMS[name].check(float(v))
+
+
+def _stage23_values(given, what):
+    """``fix`` / ``priors`` of the Stage II/III fit: known names, SI values (strings with
+    units accepted: ``"115MPa"``), a prior as ``(lo, hi)`` with ``lo < hi``."""
+    if not given:
+        return None
+    if not isinstance(given, dict):
+        raise ParameterError(f"{what} must map parameter names to values")
+    out = {}
+    for name, v in given.items():
+        if name not in STAGE23_NAMES:
+            raise ParameterError(f"{what}: {name!r} is not a Stage II/III parameter "
+                                 f"({', '.join(STAGE23_NAMES)})")
+        if what == "priors":
+            if isinstance(v, str):
+                v = v.split(":")
+            lo, hi = (_stage23_value(name, x) for x in v)
+            if not lo < hi:
+                raise ParameterError(f"prior range of {name}: need lo < hi, got {lo:g}, {hi:g}")
+            out[name] = (lo, hi)
+        else:
+            out[name] = _stage23_value(name, v)
+    return out
 
 # field -> SI unit for strings with units
 _UNITS = {"debye_length": "m", "ionic_strength": "M", "tip_radius": "m", "half_angle": "rad",
           "sigma_t": "C/m^2", "spring_constant": "N/m", "sensitivity": "m/V",
           "contact_depth_min": "m", "contact_depth_max": "m", "stage1_max_distance": "m",
-          "T": "K", "slope_window": "m", "stage1_window": "m", "model_contact_max_stderr": "m"}
+          "T": "K", "slope_window": "m", "stage1_window": "m", "model_contact_max_stderr": "m",
+          "cell_radius": "m"}
 
 
 @dataclass(frozen=True)
@@ -62,6 +92,13 @@ class FitSettings:
     model_contact: bool = True
     model_contact_max_stderr: float = 5e-9    # m: larger uncertainty -> not claimed
     model_contact_family: str = "capsule-winkler"   # fitting._model_contact.FAMILIES
+    # Stages II/III: t_c, N, p, E_e (fitting.stage23 through fitting.cell_model)
+    stage23: bool = True
+    fix: dict | None = None                   # name -> SI value, e.g. {"E_e": 115e6}
+    priors: dict | None = None                # name -> (lo, hi) SI, a uniform prior range
+    cell_radius: float | None = None          # m (default: Table 1, 350 nm)
+    stage23_starts: int = 3
+    stage23_profile: bool = False             # profile-likelihood intervals (slower)
     # output
     max_curve_points: int = 2000
     preprocessing: tuple | None = None        # step specs for preprocess.run_pipeline
@@ -102,6 +139,12 @@ class FitSettings:
                 and self.model_contact_max_stderr > 0):
             raise ParameterError("model_contact_max_stderr must be positive, got "
                                  f"{self.model_contact_max_stderr!r}")
+        object.__setattr__(self, "fix", _stage23_values(self.fix, "fix"))
+        object.__setattr__(self, "priors", _stage23_values(self.priors, "priors"))
+        if self.cell_radius is not None:
+            PARAMS["R"].check(self.cell_radius)
+        if int(self.stage23_starts) < 1:
+            raise ParameterError("stage23_starts must be at least 1")
         if self.max_curve_points < 10:
             raise ParameterError("max_curve_points must be at least 10")
         if self.preprocessing is not None and not isinstance(self.preprocessing, tuple):
@@ -128,9 +171,14 @@ class FitSettings:
             if mode not in ("fixed", "free"):
                 raise UsageError(f"lambda_D_mode must be fixed or free, got {mode!r}")
             d.setdefault("lambda_free", mode == "free")
-        for alias, name in (("lambda_D", "debye_length"), ("R_t", "tip_radius")):
+        for alias, name in (("lambda_D", "debye_length"), ("R_t", "tip_radius"),
+                            ("R", "cell_radius")):
             if alias in d:
                 d.setdefault(name, d.pop(alias))
+        # a known Stage II/III parameter given as a setting (batch manifest column) is fixed
+        for key in STAGE23_NAMES:
+            if key in d:
+                d["fix"] = {**(d.get("fix") or {}), key: d.pop(key)}
         unknown = sorted(set(d) - known)
         if unknown:
             raise UsageError(f"unknown fit setting(s): {', '.join(unknown)}; known: "

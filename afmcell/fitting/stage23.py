@@ -251,7 +251,8 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     if k3 is not None:
         combo_out["stage3_stiffness"] = k3
         for key in list(combos):
-            combos[key] += f", Stage III stiffness k = {k3['value']:.4g} N/m"
+            combos[key] += (f", Stage III stiffness k = {k3['value']:.4g} "
+                            f"+- {k3['stderr']:.2g} N/m")
     verdicts = identify.assess(free, list(t_best), list(se_t), cov_t, log=logs,
                                corr_threshold=corr_threshold, rel_stderr_max=rel_stderr_max,
                                profiles=profiles, combos=combos)

@@ -218,6 +218,64 @@ class EnvelopeReduction(Reduction):
                 "force_scale": "k0(E_e, t_e, R, nu) * t_e"}
 
 
+def vella_stiffness_scalar(p: float, E: float, t: float, R: float, nu: float) -> float:
+    """:func:`afmcell.physics.shell.vella_stiffness` for one point, in scalar arithmetic
+    (the same stable form: ``k = k0 (pi/2) tau / h(1/tau^2 - 1)``, the series near
+    ``tau = 1``, ``artanh`` by ``log1p``); a fit calls it once per forward evaluation."""
+    if not (E > 0 and t > 0 and R > 0) or p < 0:
+        raise ParameterError("vella stiffness needs E, t, R > 0 and p >= 0")
+    k0 = 4.0 * E * t * t / (R * math.sqrt(3.0 * (1.0 - nu * nu)))
+    tau = p * R * R / (4.0 * E * t * t / math.sqrt(12.0 * (1.0 - nu * nu)))
+    if tau <= 0:
+        return k0
+    x = (1.0 - tau) * (1.0 + tau) / (tau * tau)
+    if abs(x) < 1e-3:
+        h = 1.0 - x / 3.0 + x * x / 5.0 - x ** 3 / 7.0 + x ** 4 / 9.0
+    elif x > 0:
+        h = math.atan(math.sqrt(x)) / math.sqrt(x)
+    else:
+        y = math.sqrt((tau - 1.0) * (tau + 1.0)) / tau
+        h = 0.5 * (math.log1p(y) - math.log((1.0 / (tau * tau)) / (1.0 + y))) / y
+    return k0 * 0.5 * math.pi * tau / h
+
+
+class EnvelopeStrainReduction(Reduction):
+    """Stage III at a fixed tip and envelope thickness: the envelope alone, in the membrane
+    strain of turgor and the slenderness.
+
+    For the neo-Hookean envelope (``E_e``, fixed ``nu``) under a fixed tip (``R_t``,
+    half-angle) and fixed ``t_e``, dimensional analysis leaves
+    ``F = k_V t_e phi(d/t_e; s, rho)`` with ``s = p R / (E_e t_e)`` (the membrane strain of
+    turgor; a thin neo-Hookean sphere has no inflated equilibrium beyond about 0.48),
+    ``rho = R / t_e`` and the force scale ``k_V t_e``, ``k_V`` Vella's thin-shell stiffness
+    (physics/shell.py) of the same ``p, E_e, t_e, R``: ``phi`` is then of order 1 (the FE's
+    thick-wall factor) and varies slowly, which keeps the table small. Exact for the
+    envelope alone: ``E_e`` scales out (stress / E_e is a function of strain and p / E_e).
+    ``R`` is the scene's (outer) cell radius.
+    """
+
+    name = "envelope-strain"
+
+    def __init__(self):
+        super().__init__(("s", "rho"), depth_scale="t_e")
+
+    def reduce(self, params: Mapping):
+        E, t, R, nu, p = (float(params[k]) for k in ("E_e", "t_e", "R", "nu", "p"))
+        return {"s": p * R / (E * t), "rho": R / t}, vella_stiffness_scalar(p, E, t, R, nu) * t, t
+
+    def expand(self, coords: Mapping, base: Mapping) -> dict:
+        out = dict(base)
+        E, t = float(base["E_e"]), float(base["t_e"])
+        rho = float(coords["rho"])
+        out.update({"R": rho * t, "p": float(coords["s"]) * E / rho})
+        return out
+
+    def settings(self) -> dict:
+        return {"name": self.name, "coords": list(self.coords), "depth_scale": "t_e",
+                "force_scale": "vella_stiffness(p, E_e, t_e, R, nu) * t_e",
+                "s": "p R / (E_e t_e)", "rho": "R / t_e"}
+
+
 def series_force(f_soft: Callable, f_stiff: Callable, depth, *, soft_max: float | None = None,
                  stiff_max: float | None = None, n: int = 200) -> np.ndarray:
     """Force of two monotone responses in series, ``d = d_soft(F) + d_stiff(F)``.

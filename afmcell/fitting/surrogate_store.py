@@ -143,6 +143,7 @@ REDUCTIONS: dict[str, Callable[[Mapping], Reduction]] = {
     "capsule": lambda s: cell.CapsuleReduction(curvature=s.get("curvature", True)),
     "capsule-depth": lambda s: cell.CapsuleDepthReduction(curvature=s.get("curvature", True)),
     "envelope": lambda s: cell.EnvelopeReduction(),
+    "envelope-strain": lambda s: cell.EnvelopeStrainReduction(),
 }
 
 
@@ -261,8 +262,35 @@ def _fe_envelope() -> ForwardModel:
                         settings=dict(cell.FE_SETTINGS, interpolation="pchip through (0, 0)"))
 
 
+#: the shipped Stage III table (afmcell/data/envelope_fe_t1.npz): Table 1 tip and envelope
+#: thickness; the FE run per point (the single-threaded SuperLU solver: under load the
+#: threaded PARDISO took 10x longer on these 1000-dof meshes, same forces)
+ENVELOPE_T1_SETTINGS = {"geometry": "sphere", "mesh": "coarse", "steps": 20, "solver": "scipy",
+                        "wall_limit": 300.0}
+ENVELOPE_T1_S = (0.0, 0.0025, 0.005, 0.01, 0.02, 0.04, 0.07, 0.11, 0.16, 0.22, 0.3)
+
+
+def _fe_envelope_t1() -> ForwardModel:
+    cell._fe_scenes()
+    from ..params import defaults
+    base = dict(defaults("T", "v_w", "chi", "z0", "C0", "half_angle", "R_t", "N", "c0", "nu"),
+                E_e=115e6, t_e=26e-9, t_c=0.0)
+    axes = (Axis.graded("s", ENVELOPE_T1_S, "lin"), Axis("rho", 200.0 / 26.0, 800.0 / 26.0, 6,
+                                                         "log"))
+    u = Axis.graded("u", np.concatenate([np.geomspace(0.05, 0.25, 6)[:-1],
+                                         np.linspace(0.25, 5.0, 39)]), "log")
+    return ForwardModel("fe-envelope-t1", "Stage III table at Table 1's tip and envelope "
+                        "thickness: the pressurised envelope alone (sphere FE scene, t_c = 0) "
+                        "in s = p R/(E_e t_e), rho = R/t_e",
+                        functools.partial(cell.fe_forward, **ENVELOPE_T1_SETTINGS),
+                        cell.EnvelopeStrainReduction(), axes, u, base_params=base,
+                        value="log", stages={"III": (0.0, math.inf)},
+                        settings=dict(ENVELOPE_T1_SETTINGS, interpolation="pchip through (0, 0)"))
+
+
 FORWARD_MODELS: dict[str, Callable[[], ForwardModel]] = {
     "fe": _fe, "fe-capsule": _fe_capsule, "fe-envelope": _fe_envelope,
+    "fe-envelope-t1": _fe_envelope_t1,
     "test-closed-form": _test_closed_form}
 
 

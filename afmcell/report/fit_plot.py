@@ -41,13 +41,18 @@ def plot_fit(result, path, *, title: str | None = None, dpi: int = 110) -> Path:
     ax.axvline(0.0, color="k", lw=0.6, ls=":")
     ax.set_xlabel("tip–sample separation [nm] (0 = detected contact)")
     ax.set_ylabel("force [nN]")
-    sc = result.parameters.get("sigma_c")
     txt = []
-    if sc is not None:
-        if sc.status == "fitted":
-            txt.append(f"sigma_c = {sc.value:.3g} ± {sc.stderr:.2g} C/m²")
+    for name, scale, unit in (("sigma_c", 1.0, "C/m²"), ("t_c", 1e-9, "nm"),
+                              ("N", 1.0, "m⁻³"), ("p", 1e3, "kPa"), ("E_e", 1e6, "MPa")):
+        sc = result.parameters.get(name)
+        if sc is None:
+            continue
+        if sc.status in ("fitted", "fixed") and sc.value is not None:
+            err = f" ± {sc.stderr / scale:.2g}" if sc.stderr is not None else ""
+            tag = " (fixed)" if sc.status == "fixed" else ""
+            txt.append(f"{name} = {sc.value / scale:.3g}{err} {unit}{tag}")
         else:
-            txt.append(f"sigma_c: {sc.status}")
+            txt.append(f"{name}: {sc.status}")
     if txt:
         ax.text(0.02, 0.96, "\n".join(txt), transform=ax.transAxes, va="top", fontsize=8)
     ax.legend(fontsize=7, loc="upper right", framealpha=0.8)

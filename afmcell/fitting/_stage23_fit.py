@@ -1,0 +1,184 @@
+"""Glue of the fit pipeline to the Stage II/III fit (private; docs/inversion.md).
+
+``run(...)`` decides what the curve can support, builds the forward model
+(:class:`~afmcell.fitting.cell_model.CellModel`: the FE envelope table in series with the
+analytic gel capsule, a stand-in labelled as such) and runs
+:func:`~afmcell.fitting.stage23.fit_stage23` on the indentation part of the curve:
+
+- no Stage II (no contact with a compliant layer) or too few points: ``t_c``, ``N``, ``p``,
+  ``E_e`` all ``not_determinable`` with the reason; nothing is fitted;
+- no Stage III (no steep linear part): ``p`` and ``E_e`` ``not_determinable`` (the envelope is
+  not reached), held at their Table 1 values (or the user's ``--fix``) while ``t_c``, ``N``
+  are fitted; the hold is recorded;
+- a fit whose reduced chi-square exceeds ``MISFIT_REDCHI`` does not describe the curve (a cell
+  or gel that is no coated bacterium): every parameter ``not_determinable``, the statistics
+  kept under ``models.gel``; a parameter at the bound of the box is ``not_determinable``
+  (the data push it outside the model's range);
+- otherwise :mod:`~afmcell.fitting.identify`'s verdicts (``p``/``E_e`` from one slope: the
+  determined combination and the Stage III stiffness with its error, ``--fix E_e=115MPa``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from ..errors import AfmcellError
+from ..params import PARAMS, medium as get_medium
+from .cell_model import CAPSULE_LABEL, CellModel
+from .results import CurveData, ParamResult
+from .stage23 import DEFAULT_BOX, NAMES, fit_stage23
+
+MIN_POINTS = 20
+MISFIT_REDCHI = 25.0      # residual rms above 5x the noise: the model does not describe it
+#: p and E_e count as separated (by the curvature of Stage III, a second feature beside its
+#: slope) only when their correlation stays below SEPARATION_CORR, and below CORR_MISFIT when
+#: the model misses the curve (chi2_red > REDCHI_OK: the "curvature" may be model error)
+SEPARATION_CORR = 0.99
+CORR_MISFIT, REDCHI_OK = 0.95, 2.0
+MODEL = f"Stage II/III fit (envelope: FE table; {CAPSULE_LABEL})"
+
+
+def _nd(name, reason):
+    return ParamResult(name, None, PARAMS[name].unit, "not_determinable", reason=reason,
+                       model=MODEL)
+
+
+def _all_nd(reason, names=NAMES):
+    return {n: _nd(n, reason) for n in names}
+
+
+def _bath(settings, curve):
+    name = settings.medium or curve.metadata.medium
+    if name:
+        try:
+            med = get_medium(name)
+            return med.c0, f"medium {med.name}"
+        except AfmcellError:
+            pass
+    return PARAMS["c0"].default, "default c0 (Table 1 Milli-Q, v_w c0 = 1e-6): bath unknown"
+
+
+def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1):
+    """Returns ``(parameters, models, curves, correlations, warnings)`` for the FitResult."""
+    st = settings
+    empty = ({}, {}, {}, [])
+    if not st.stage23:
+        return (_all_nd("the Stage II/III fit is switched off (stage23 = false)"), *empty)
+    s2 = next((s for s in stages if s.name == "II"), None)
+    s3 = next((s for s in stages if s.name == "III"), None)
+    if s2 is None or not s2.present:
+        why = (s2.reason if s2 is not None and s2.reason else "no contact detected")
+        return (_all_nd(f"no Stage II ({why}): no capsule or envelope response to fit"),
+                *empty)
+    sel = xr < 0
+    d, f = -xr[sel], F[sel]
+    if d.size < MIN_POINTS:
+        return (_all_nd(f"only {d.size} points after contact (need {MIN_POINTS})"), *empty)
+    fix = dict(st.fix or {})
+    priors = dict(st.priors or {})
+    held = {}
+    warnings = []
+    no3 = s3 is None or not s3.present
+    if no3:
+        for n in ("p", "E_e"):
+            if n not in fix:
+                fix[n] = held[n] = PARAMS[n].default
+                priors.pop(n, None)
+    c0, c0_src = _bath(st, curve)
+    R = st.cell_radius or PARAMS["R"].default
+    R_src = "settings (cell_radius)" if st.cell_radius else "Table 1 default (350 nm)"
+    try:
+        model = CellModel(c0=c0, R_t=R_t, half_angle=half_angle)
+    except AfmcellError as err:
+        return (_all_nd(f"the Stage II/III model is unavailable: {err}"), *empty)
+    env_rt = float(model.envelope.base_params.get("R_t", R_t))
+    if abs(R_t / env_rt - 1) > 0.05:
+        warnings.append(f"the envelope table is for a {env_rt * 1e9:.3g} nm tip; this curve's "
+                        f"tip is {R_t * 1e9:.3g} nm: Stage III forces carry that difference")
+    F_dl0 = fit1.force_at_contact if fit1.status == "fitted" and fit1.force_at_contact \
+        else 0.0
+    dl = (lambda dd: np.full(np.shape(dd), F_dl0)) if F_dl0 else None
+    nu_c = float(st.poisson)
+
+    def hertz(dd, E):
+        return 4.0 / 3.0 * E / (1 - nu_c ** 2) * math.sqrt(R_t) * np.asarray(dd) ** 1.5
+    try:
+        res = fit_stage23(d, f, model, noise=noise, fix=fix, priors=priors or None,
+                          starts=st.stage23_starts, seed=st.seed if st.seed is not None else 0,
+                          double_layer=dl, other_params={"R": R},
+                          profile=bool(st.stage23_profile), hertz=hertz)
+    except AfmcellError as err:
+        return (_all_nd(f"the Stage II/III fit failed: {err}"), *empty)
+    gel = res.models["gel"]
+    gel.update(model.describe(), cell_radius=R, cell_radius_source=R_src, c0_source=c0_src,
+               double_layer_after_contact=F_dl0, held_at_table1=held)
+    params = {n: replace(p, model=MODEL) for n, p in res.parameters.items()}
+    for n, v in held.items():
+        params[n] = _nd(n, f"no Stage III (the steep linear part where the tip presses the "
+                           f"envelope): {n} is not determined; the Stage II fit held it at "
+                           f"Table 1's {v:g} {PARAMS[n].unit}")
+    redchi = gel["redchi"]
+    if redchi > MISFIT_REDCHI:
+        why = (f"the coated-cell model does not describe this curve (reduced chi-square "
+               f"{redchi:.3g} > {MISFIT_REDCHI:g}): not a capsule-on-envelope response")
+        params = {n: (p if p.status == "fixed" else _nd(n, why)) for n, p in params.items()}
+        warnings.append(why)
+    else:
+        box = {**DEFAULT_BOX, **{k: (lo, hi, DEFAULT_BOX[k][2]) for k, (lo, hi) in
+                                 priors.items()}}
+        for n, p in params.items():
+            if p.status != "fitted":
+                continue
+            lo, hi, _ = box[n]
+            rel = (math.log(p.value / lo) / math.log(hi / lo) if box[n][2] == "log"
+                   else (p.value - lo) / (hi - lo))
+            if rel < 1e-3 or rel > 1 - 1e-3:
+                params[n] = _nd(n, f"{n} = {p.value:.4g} {p.unit} lies at the bound of the "
+                                   f"fit box [{lo:g}, {hi:g}] {p.unit}: the data push it "
+                                   "outside the model's range")
+        params = _separability(params, res, redchi, warnings)
+    depth_env = float(np.max(model.envelope_depth(res.best, d)))
+    gel["envelope_depth_reached"] = depth_env
+    if depth_env > model.envelope_depth_max:
+        warnings.append(f"the fitted envelope indentation {depth_env * 1e9:.3g} nm exceeds "
+                        f"the FE table's {model.envelope_depth_max * 1e9:.3g} nm: continued "
+                        "linearly beyond it")
+    curves = {k: CurveData(v.x, v.y, v.x_unit, v.y_unit, v.label) for k, v in res.curves.items()}
+    return params, res.models, curves, dict(res.correlations), warnings + list(res.warnings)
+
+
+def _separability(params, res, redchi, warnings):
+    """``p`` and ``E_e`` from one Stage III slope: not determinable, with the combination the
+    data determine (the stiffest direction, and the Stage III stiffness ``k`` with its error)
+    and the options that fix one of them."""
+    from .identify import fix_hint
+    pp, pe = params.get("p"), params.get("E_e")
+    if pp is None or pe is None or pp.status != "fitted" or pe.status != "fitted":
+        return params
+    r = res.correlations.get("p|E_e")
+    if r is None:
+        return params
+    limit = SEPARATION_CORR if redchi <= REDCHI_OK else CORR_MISFIT
+    if abs(r) <= limit:
+        return params
+    comb = res.models["gel"].get("combinations", {})
+    cb, k3 = comb.get("p|E_e"), comb.get("stage3_stiffness")
+    det = []
+    if cb:
+        det.append(f"{cb['expression']} = {cb['value']:.4g} "
+                   f"(+-{100 * cb['relative_stderr']:.2g} %)")
+    if k3:
+        det.append(f"the Stage III stiffness k = {k3['value']:.4g} +- {k3['stderr']:.2g} N/m")
+    misfit = (f"; the model misses the curve (chi2_red = {redchi:.3g} > {REDCHI_OK:g}), so "
+              "the curvature of Stage III does not separate them" if redchi > REDCHI_OK else "")
+    why = (f"p and E_e are not separable from one Stage III slope (correlation {r:.3f} beyond "
+           f"{limit:g}{misfit}); the data determine " + (" and ".join(det) or "one combination")
+           + f"; fix one with {fix_hint('E_e')} or {fix_hint('p')}")
+    warnings.append(why)
+    out = dict(params)
+    for n in ("p", "E_e"):
+        out[n] = _nd(n, why)
+    return out

@@ -34,10 +34,10 @@ from .stage23 import DEFAULT_BOX, NAMES, fit_stage23
 MIN_POINTS = 20
 MISFIT_REDCHI = 25.0      # residual rms above 5x the noise: the model does not describe it
 #: p and E_e count as separated (by the curvature of Stage III, a second feature beside its
-#: slope) only when their correlation stays below SEPARATION_CORR, and below CORR_MISFIT when
-#: the model misses the curve (chi2_red > REDCHI_OK: the "curvature" may be model error)
+#: slope) only when their correlation stays below SEPARATION_CORR and the model fits the
+#: curve (chi2_red <= REDCHI_OK: otherwise the "curvature" it reads may be model error)
 SEPARATION_CORR = 0.99
-CORR_MISFIT, REDCHI_OK = 0.95, 2.0
+REDCHI_OK = 2.0
 MODEL = f"Stage II/III fit (envelope: FE table; {CAPSULE_LABEL})"
 
 
@@ -156,13 +156,23 @@ def _separability(params, res, redchi, warnings):
     and the options that fix one of them."""
     from .identify import fix_hint
     pp, pe = params.get("p"), params.get("E_e")
-    if pp is None or pe is None or pp.status != "fitted" or pe.status != "fitted":
+    if pp is None or pe is None or "fixed" in (pp.status, pe.status):
         return params
+    if pp.status != "fitted" or pe.status != "fitted":
+        # one of them is not determined (at a bound, a flat profile): the other, fitted
+        # jointly with it, is not either
+        bad = pp if pp.status != "fitted" else pe
+        out = dict(params)
+        for n in ("p", "E_e"):
+            if out[n].status == "fitted":
+                out[n] = _nd(n, f"fitted jointly with {bad.name}, which is not determined "
+                                f"({bad.reason})")
+        return out
     r = res.correlations.get("p|E_e")
     if r is None:
         return params
-    limit = SEPARATION_CORR if redchi <= REDCHI_OK else CORR_MISFIT
-    if abs(r) <= limit:
+    limit = SEPARATION_CORR
+    if abs(r) <= limit and redchi <= REDCHI_OK:
         return params
     comb = res.models["gel"].get("combinations", {})
     cb, k3 = comb.get("p|E_e"), comb.get("stage3_stiffness")
@@ -172,10 +182,14 @@ def _separability(params, res, redchi, warnings):
                    f"(+-{100 * cb['relative_stderr']:.2g} %)")
     if k3:
         det.append(f"the Stage III stiffness k = {k3['value']:.4g} +- {k3['stderr']:.2g} N/m")
-    misfit = (f"; the model misses the curve (chi2_red = {redchi:.3g} > {REDCHI_OK:g}), so "
-              "the curvature of Stage III does not separate them" if redchi > REDCHI_OK else "")
-    why = (f"p and E_e are not separable from one Stage III slope (correlation {r:.3f} beyond "
-           f"{limit:g}{misfit}); the data determine " + (" and ".join(det) or "one combination")
+    if redchi > REDCHI_OK:
+        cause = (f"the model misses the curve (chi2_red = {redchi:.3g} > {REDCHI_OK:g}), so "
+                 f"the curvature of Stage III, not its slope, would separate them; "
+                 f"correlation {r:.3f}")
+    else:
+        cause = f"correlation {r:.3f} beyond {limit:g}"
+    why = (f"p and E_e are not separable from one Stage III slope ({cause}); the data "
+           "determine " + (" and ".join(det) or "one combination")
            + f"; fix one with {fix_hint('E_e')} or {fix_hint('p')}")
     warnings.append(why)
     out = dict(params)

@@ -87,9 +87,10 @@ class CellModel:
 
     def material(self, N: float):
         lg = math.log10(N)
-        if not (_LOG_N[0] - 1e-9 <= lg <= _LOG_N[-1] + 1e-9):
+        if not (_LOG_N[0] - 1e-3 <= lg <= _LOG_N[-1] + 1e-3):
             raise ParameterError(f"N = {N:g} m^-3 is outside the capsule model's range "
                                  "1e22-1e27 m^-3")
+        lg = min(max(lg, _LOG_N[0]), _LOG_N[-1])      # a bounded optimiser's round-off
         return math.exp(float(self._lE(lg))), math.exp(float(self._ll(lg)))
 
     def capsule_curve(self, params: Mapping):

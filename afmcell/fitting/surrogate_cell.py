@@ -245,8 +245,11 @@ class EnvelopeStrainReduction(Reduction):
 
     For the neo-Hookean envelope (``E_e``, fixed ``nu``) under a fixed tip (``R_t``,
     half-angle) and fixed ``t_e``, dimensional analysis leaves
-    ``F = k_V t_e phi(d/t_e; s, rho)`` with ``s = p R / (E_e t_e)`` (the membrane strain of
-    turgor; a thin neo-Hookean sphere has no inflated equilibrium beyond about 0.48),
+    ``F = k_V t_e phi(d/t_e; w, rho)`` with ``w = sqrt(s)``, ``s = p R / (E_e t_e)`` the
+    membrane strain of turgor (a thin neo-Hookean sphere has no inflated equilibrium beyond
+    about 0.48; the table's coordinate is its square root because deep in Stage III ``phi``
+    rises steeply from ``s = 0``: a 11-node table uniform in ``s`` missed the FE by 5 % at
+    ``s = 0.008``),
     ``rho = R / t_e`` and the force scale ``k_V t_e``, ``k_V`` Vella's thin-shell stiffness
     (physics/shell.py) of the same ``p, E_e, t_e, R``: ``phi`` is then of order 1 (the FE's
     thick-wall factor) and varies slowly, which keeps the table small. Exact for the
@@ -257,23 +260,24 @@ class EnvelopeStrainReduction(Reduction):
     name = "envelope-strain"
 
     def __init__(self):
-        super().__init__(("s", "rho"), depth_scale="t_e")
+        super().__init__(("w", "rho"), depth_scale="t_e")
 
     def reduce(self, params: Mapping):
         E, t, R, nu, p = (float(params[k]) for k in ("E_e", "t_e", "R", "nu", "p"))
-        return {"s": p * R / (E * t), "rho": R / t}, vella_stiffness_scalar(p, E, t, R, nu) * t, t
+        return ({"w": math.sqrt(p * R / (E * t)), "rho": R / t},
+                vella_stiffness_scalar(p, E, t, R, nu) * t, t)
 
     def expand(self, coords: Mapping, base: Mapping) -> dict:
         out = dict(base)
         E, t = float(base["E_e"]), float(base["t_e"])
         rho = float(coords["rho"])
-        out.update({"R": rho * t, "p": float(coords["s"]) * E / rho})
+        out.update({"R": rho * t, "p": float(coords["w"]) ** 2 * E / rho})
         return out
 
     def settings(self) -> dict:
         return {"name": self.name, "coords": list(self.coords), "depth_scale": "t_e",
                 "force_scale": "vella_stiffness(p, E_e, t_e, R, nu) * t_e",
-                "s": "p R / (E_e t_e)", "rho": "R / t_e"}
+                "w": "sqrt(p R / (E_e t_e))", "rho": "R / t_e"}
 
 
 def series_force(f_soft: Callable, f_stiff: Callable, depth, *, soft_max: float | None = None,

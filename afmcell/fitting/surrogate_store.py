@@ -191,7 +191,8 @@ class ForwardModel:
     settings: dict = field(default_factory=dict)
 
     def with_nodes(self, n: int | None = None, n_u: int | None = None) -> "ForwardModel":
-        axes = tuple(Axis(a.name, a.lo, a.hi, n or a.n, a.scale) for a in self.axes)
+        axes = tuple(a if n is None else Axis(a.name, a.lo, a.hi, n, a.scale)
+                     for a in self.axes)           # graded axes are kept unless n is given
         u = self.u_axis if n_u is None else Axis(self.u_axis.name, self.u_axis.lo,
                                                  self.u_axis.hi, n_u, self.u_axis.scale)
         return ForwardModel(self.name, self.description, self.forward, self.reduction, axes, u,
@@ -267,7 +268,6 @@ def _fe_envelope() -> ForwardModel:
 #: threaded PARDISO took 10x longer on these 1000-dof meshes, same forces)
 ENVELOPE_T1_SETTINGS = {"geometry": "sphere", "mesh": "coarse", "steps": 20, "solver": "scipy",
                         "wall_limit": 300.0}
-ENVELOPE_T1_S = (0.0, 0.0025, 0.005, 0.01, 0.02, 0.04, 0.07, 0.11, 0.16, 0.22, 0.3)
 
 
 def _fe_envelope_t1() -> ForwardModel:
@@ -275,13 +275,13 @@ def _fe_envelope_t1() -> ForwardModel:
     from ..params import defaults
     base = dict(defaults("T", "v_w", "chi", "z0", "C0", "half_angle", "R_t", "N", "c0", "nu"),
                 E_e=115e6, t_e=26e-9, t_c=0.0)
-    axes = (Axis.graded("s", ENVELOPE_T1_S, "lin"), Axis("rho", 200.0 / 26.0, 800.0 / 26.0, 6,
-                                                         "log"))
+    axes = (Axis("w", 0.0, math.sqrt(0.3), 12, "lin"),
+            Axis("rho", 200.0 / 26.0, 800.0 / 26.0, 6, "log"))
     u = Axis.graded("u", np.concatenate([np.geomspace(0.05, 0.25, 6)[:-1],
                                          np.linspace(0.25, 5.0, 39)]), "log")
     return ForwardModel("fe-envelope-t1", "Stage III table at Table 1's tip and envelope "
                         "thickness: the pressurised envelope alone (sphere FE scene, t_c = 0) "
-                        "in s = p R/(E_e t_e), rho = R/t_e",
+                        "in w = sqrt(p R/(E_e t_e)), rho = R/t_e",
                         functools.partial(cell.fe_forward, **ENVELOPE_T1_SETTINGS),
                         cell.EnvelopeStrainReduction(), axes, u, base_params=base,
                         value="log", stages={"III": (0.0, math.inf)},

@@ -32,6 +32,9 @@ from .results import CurveData, ParamResult
 from .stage23 import DEFAULT_BOX, NAMES, fit_stage23
 
 MIN_POINTS = 20
+#: the envelope table's measured worst error against fresh FE runs (docs/inversion.md), added
+#: to the noise in quadrature: a surrogate error must not be read as Stage III curvature
+MODEL_REL_ERROR = 0.006
 MISFIT_REDCHI = 25.0      # residual rms above 5x the noise: the model does not describe it
 #: p and E_e count as separated (by the curvature of Stage III, a second feature beside its
 #: slope) only when their correlation stays below SEPARATION_CORR and the model fits the
@@ -109,7 +112,8 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1):
         res = fit_stage23(d, f, model, noise=noise, fix=fix, priors=priors or None,
                           starts=st.stage23_starts, seed=st.seed if st.seed is not None else 0,
                           double_layer=dl, other_params={"R": R},
-                          profile=bool(st.stage23_profile), hertz=hertz)
+                          profile=bool(st.stage23_profile), hertz=hertz,
+                          model_rel_error=MODEL_REL_ERROR)
     except AfmcellError as err:
         return (_all_nd(f"the Stage II/III fit failed: {err}"), *empty)
     gel = res.models["gel"]
@@ -127,19 +131,9 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1):
         params = {n: (p if p.status == "fixed" else _nd(n, why)) for n, p in params.items()}
         warnings.append(why)
     else:
-        box = {**DEFAULT_BOX, **{k: (lo, hi, DEFAULT_BOX[k][2]) for k, (lo, hi) in
-                                 priors.items()}}
-        for n, p in params.items():
-            if p.status != "fitted":
-                continue
-            lo, hi, _ = box[n]
-            rel = (math.log(p.value / lo) / math.log(hi / lo) if box[n][2] == "log"
-                   else (p.value - lo) / (hi - lo))
-            if rel < 1e-3 or rel > 1 - 1e-3:
-                params[n] = _nd(n, f"{n} = {p.value:.4g} {p.unit} lies at the bound of the "
-                                   f"fit box [{lo:g}, {hi:g}] {p.unit}: the data push it "
-                                   "outside the model's range")
+        params = _bounds(params, res.best, priors, fix, model)
         params = _separability(params, res, redchi, warnings)
+        params = _with_stiffness(params, res)
     depth_env = float(np.max(model.envelope_depth(res.best, d)))
     gel["envelope_depth_reached"] = depth_env
     if depth_env > model.envelope_depth_max:
@@ -150,30 +144,72 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1):
     return params, res.models, curves, dict(res.correlations), warnings + list(res.warnings)
 
 
+def _bounds(params, best, priors, fix, model):
+    """A free parameter whose optimum lies at the bound of the box is not determined (the
+    data push it outside the model's range); ``p`` and ``E_e`` compensate each other, so one
+    of them at a bound blocks both."""
+    box = {**DEFAULT_BOX, **{k: (lo, hi, DEFAULT_BOX[k][2]) for k, (lo, hi) in priors.items()}}
+    out, hit = dict(params), []
+    for n in NAMES:
+        if n in fix or params[n].status == "fixed":
+            continue
+        lo, hi, scale = box[n]
+        v = float(best[n])
+        rel = (math.log(v / lo) / math.log(hi / lo) if scale == "log" else (v - lo) / (hi - lo))
+        if rel < 1e-3 or rel > 1 - 1e-3:
+            hit.append(n)
+            out[n] = _nd(n, f"{n} = {v:.4g} {PARAMS[n].unit} lies at the bound of the fit box "
+                            f"[{lo:g}, {hi:g}] {PARAMS[n].unit}: the data push it outside the "
+                            "model's range")
+    full = {**model.base, **best}
+    s_best = float(full["p"]) * float(full["R"]) / (float(full["E_e"]) * float(full["t_e"]))
+    if s_best > model.s_max * (1 - 2e-3) and "p" not in fix and "E_e" not in fix:
+        hit.append("p")
+        out["p"] = _nd("p", f"the turgor strain p R/(E_e t_e) = {s_best:.3g} lies at the "
+                            f"envelope table's limit {model.s_max:g} (near the inflation limit "
+                            "of the envelope): the data push it outside the model's range")
+    for a, b in (("p", "E_e"), ("E_e", "p")):
+        if a in hit and out[b].status == "fitted":
+            out[b] = _nd(b, f"fitted jointly with {a}, which lies at the bound of the fit box "
+                            f"({out[a].reason})")
+    return out
+
+
+def _with_stiffness(params, res):
+    """Every not-determined ``p``/``E_e`` reason names what the data do determine: the
+    Stage III stiffness with its error, and the option that fixes one of them."""
+    from .identify import fix_hint
+    k3 = res.models["gel"].get("combinations", {}).get("stage3_stiffness")
+    out = dict(params)
+    for n in ("p", "E_e"):
+        p = out[n]
+        if p.status != "not_determinable" or "k = " in (p.reason or ""):
+            continue
+        extra = (f"; the data determine the Stage III stiffness k = {k3['value']:.4g} +- "
+                 f"{k3['stderr']:.2g} N/m" if k3 else "")
+        hint = "" if "--fix" in p.reason else f"; fix one with {fix_hint('E_e')} or {fix_hint('p')}"
+        out[n] = _nd(n, p.reason + extra + hint)
+    return out
+
+
 def _separability(params, res, redchi, warnings):
     """``p`` and ``E_e`` from one Stage III slope: not determinable, with the combination the
     data determine (the stiffest direction, and the Stage III stiffness ``k`` with its error)
-    and the options that fix one of them."""
+    and the options that fix one of them. They count as separated only when both are fitted,
+    their correlation stays within SEPARATION_CORR and the model fits the curve
+    (chi2_red <= REDCHI_OK)."""
     from .identify import fix_hint
     pp, pe = params.get("p"), params.get("E_e")
     if pp is None or pe is None or "fixed" in (pp.status, pe.status):
         return params
-    if pp.status != "fitted" or pe.status != "fitted":
-        # one of them is not determined (at a bound, a flat profile): the other, fitted
-        # jointly with it, is not either
-        bad = pp if pp.status != "fitted" else pe
-        out = dict(params)
-        for n in ("p", "E_e"):
-            if out[n].status == "fitted":
-                out[n] = _nd(n, f"fitted jointly with {bad.name}, which is not determined "
-                                f"({bad.reason})")
-        return out
+    if "fitted" not in (pp.status, pe.status):
+        return params
     r = res.correlations.get("p|E_e")
-    if r is None:
+    both = pp.status == pe.status == "fitted"
+    if both and r is not None and abs(r) <= SEPARATION_CORR and redchi <= REDCHI_OK:
         return params
-    limit = SEPARATION_CORR
-    if abs(r) <= limit and redchi <= REDCHI_OK:
-        return params
+    if not both and redchi <= REDCHI_OK:
+        return params           # one of them imprecise, the other determined on its own
     comb = res.models["gel"].get("combinations", {})
     cb, k3 = comb.get("p|E_e"), comb.get("stage3_stiffness")
     det = []
@@ -182,17 +218,18 @@ def _separability(params, res, redchi, warnings):
                    f"(+-{100 * cb['relative_stderr']:.2g} %)")
     if k3:
         det.append(f"the Stage III stiffness k = {k3['value']:.4g} +- {k3['stderr']:.2g} N/m")
+    rtxt = f"correlation {r:.3f}" if r is not None else "no correlation estimate"
     if redchi > REDCHI_OK:
         cause = (f"the model misses the curve (chi2_red = {redchi:.3g} > {REDCHI_OK:g}), so "
-                 f"the curvature of Stage III, not its slope, would separate them; "
-                 f"correlation {r:.3f}")
+                 f"the curvature of Stage III, not its slope, would separate them; {rtxt}")
     else:
-        cause = f"correlation {r:.3f} beyond {limit:g}"
+        cause = f"{rtxt} beyond {SEPARATION_CORR:g}"
     why = (f"p and E_e are not separable from one Stage III slope ({cause}); the data "
            "determine " + (" and ".join(det) or "one combination")
            + f"; fix one with {fix_hint('E_e')} or {fix_hint('p')}")
     warnings.append(why)
     out = dict(params)
     for n in ("p", "E_e"):
-        out[n] = _nd(n, why)
+        if out[n].status == "fitted":
+            out[n] = _nd(n, why)
     return out

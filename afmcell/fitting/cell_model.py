@@ -75,15 +75,17 @@ class CellModel:
     """
 
     def __init__(self, envelope=None, *, c0: float, R_t: float, half_angle: float,
-                 n: int = 120):
+                 n: int = 400):
         self.envelope = envelope if envelope is not None else load_envelope_table()
         self.c0, self.R_t, self.half_angle, self.n = float(c0), float(R_t), float(half_angle), n
         self._lE, self._ll = gel_material(self.c0)
         self.base = dict(self.envelope.base_params)
         self.envelope_depth_max = float(self.envelope.u_axis.hi * self.base["t_e"])
         self._g_unit = np.geomspace(1e-4, 1.0, n)
-        self._dc_unit = np.unique(np.concatenate([np.geomspace(1e-4, 0.5, 30),
-                                                  1.0 - np.geomspace(0.5, 1e-7, 70)]))
+        # composition grids: 400 forces and 400 capsule depths keep the series composition
+        # within 0.25 % of an exact one (root-finding) from 1 pN up; 120 + 70 points gave 3.4 %
+        self._dc_unit = np.unique(np.concatenate([np.geomspace(1e-4, 0.5, 120),
+                                                  1.0 - np.geomspace(0.5, 1e-7, 280)]))
 
     def material(self, N: float):
         lg = math.log10(N)
@@ -105,8 +107,22 @@ class CellModel:
         keep = (F > 0) & np.isfinite(F)
         return d_c[keep], F[keep], dmax
 
-    def __call__(self, params: Mapping, depth) -> np.ndarray:
+    @property
+    def s_max(self) -> float:
+        """The table's largest turgor strain ``s = p R / (E_e t_e)``."""
+        return float(self.envelope.axes[0].hi) ** 2
+
+    def _clamped(self, params: Mapping) -> dict:
+        """Parameters with ``p`` pulled back onto the table's edge when a finite-difference
+        step lands within 0.2 % beyond it (a fit's Jacobian at the edge)."""
         p = {**self.base, **params}
+        p_max = self.s_max * float(p["E_e"]) * float(p["t_e"]) / float(p["R"])
+        if p_max < float(p["p"]) <= p_max * 1.002:
+            p["p"] = p_max
+        return p
+
+    def __call__(self, params: Mapping, depth) -> np.ndarray:
+        p = self._clamped(params)
         depth = np.asarray(depth, dtype=float)
         dtop = float(max(depth.max(), 1e-9))
         g = dtop * self._g_unit
@@ -132,7 +148,7 @@ class CellModel:
     def envelope_depth(self, params: Mapping, depth) -> np.ndarray:
         """The envelope's share of the depth at the model's force (to flag a fit that uses the
         table beyond its deepest node)."""
-        p = {**self.base, **params}
+        p = self._clamped(params)
         F = self(p, depth)
         g = np.geomspace(1e-11, max(float(np.max(depth)), 1e-9), self.n)
         Fe = np.asarray(self.envelope.force(p, g), dtype=float)

@@ -144,10 +144,13 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                 double_layer: Callable | None = None, other_params: Mapping | None = None,
                 profile=False, compare: bool = True, hertz: Callable | None = None,
                 corr_threshold: float = 0.95, rel_stderr_max: float = 0.5,
-                max_nfev: int = 400, model_name: str = "gel") -> Stage23Result:
+                max_nfev: int = 400, model_name: str = "gel",
+                model_rel_error: float = 0.0) -> Stage23Result:
     """Fit Stages II/III; see the module docstring. ``depth`` [m] from first contact with the
     capsule surface, ``force`` [N] (baseline removed), ``noise`` [N] per point; ``profile``:
-    ``True`` (every free parameter) or an iterable of names to profile."""
+    ``True`` (every free parameter) or an iterable of names to profile; ``model_rel_error``:
+    the forward model's relative error (e.g. a surrogate's measured error against the FE),
+    added to the noise in quadrature so that it is not read as information."""
     d = np.asarray(depth, dtype=float)
     f = np.asarray(force, dtype=float)
     if d.shape != f.shape or d.size < 8:
@@ -176,7 +179,9 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                 m = np.asarray(model(physical(qvals), d), dtype=float) + dl
         except (ParameterError, ConvergenceError):      # outside the table, a failed run
             return np.full(d.shape, BAD_RESIDUAL)
-        r = (f - m) / noise
+        # the forward model's own (measured) relative error, in quadrature with the noise
+        sig = np.sqrt(noise ** 2 + (model_rel_error * m) ** 2) if model_rel_error else noise
+        r = (f - m) / sig
         return np.where(np.isfinite(r), r, BAD_RESIDUAL)
 
     def userfcn(params):
@@ -271,6 +276,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
            "valid": bool(res.success), "chisqr": chi2, "redchi": redchi, "n_points": n_pts,
            "n_free": k, "aic": chi2 + 2 * k, "bic": chi2 + k * math.log(n_pts),
            "nfev": int(sum(r[2].nfev for r in runs)), "noise": noise, "error_scale": scale,
+           "model_rel_error": model_rel_error,
            "stage2_peak_snr": snr2,
            "starts": [{"chisqr": r[0], "q": {n: float(r[2].params[n].value) for n in free}}
                       for r in runs],

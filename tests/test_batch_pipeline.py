@@ -163,7 +163,10 @@ def test_pdf_report_holds_the_summary(experiment, tmp_path):
     assert "Curves fitted: 12" in pages[0] and "failures: 3" in pages[0]
     assert "zz_nocontact.csv" in pages[titles.index("failures")]
     assert "Eq" in pages[-1] or "eq" in pages[-1]          # models with their equations
-    assert "force [nN]" in pages[titles.index("condition milliq")]
+    # the population curve follows the parameter histograms (6 panels a page: with t_c, N,
+    # p, E_e it moves to a continuation page)
+    assert any("force [nN]" in pg for t, pg in zip(titles, pages)
+               if t.startswith("condition milliq"))
     # a per-curve page of a real result: curve with fits and stages, residuals, the table
     from afmcell.report.pages import curve_page
     rec = next(r for r in data.records() if r["condition"] == "milliq")

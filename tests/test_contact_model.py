@@ -168,7 +168,9 @@ def test_plugged_in_family_is_used(cacl2_curve):
     assert good.quality["model_contact"]["family"]["family"] == "test-stiff"
     assert good.quality["contact_method"] == "model"
     assert abs(_true_contact(good, truth)) < 10e-9
-    assert "test-stiff" in good.parameters["t_c"].model
+    # t_c itself now comes from the Stage II/III fit; the model contact keeps its own
+    assert good.quality["model_contact"]["t_c"] > 0
+    assert "Stage II/III" in good.parameters["t_c"].model
     # the default family (E_c 387 Pa, softer than the truth) claims a contact that is too far
     # out by more than its statistical stderr: the model assumption matters, and the reported
     # E_c sensitivity (about 10 nm for 20-25 %) is what warns of it
@@ -191,7 +193,8 @@ def test_cli_reports_the_contact_method(capsys):
     assert d["quality"]["contact_method"] == "model"
     assert d["stages"][1]["start_method"] == "model"
     assert d["parameters"]["t_c"]["status"] == "fitted"
-    code, out, err = run(capsys, "fit", "--json", "--no-plot", "--no-model-contact", path)
+    code, out, err = run(capsys, "fit", "--json", "--no-plot", "--no-model-contact",
+                         "--no-stage23", path)
     assert code == 0, err
     d = json.loads(out)
     assert d["quality"]["contact_method"] == "force-threshold"

@@ -125,12 +125,15 @@ def test_cacl2_t_c_reported_only_with_the_model_contact(fitted):
     for p, t, r in fitted["cacl2"]:
         tc = r.parameters["t_c"]
         true = t["contact_model"]["t_c"]
+        mc = r.quality["model_contact"]
         if r.quality["contact_method"] == "model":
-            assert tc.status == "fitted" and tc.unit == "m" and tc.stderr > 0
-            assert abs(tc.value - true) < 4 * tc.stderr and abs(tc.value - true) < 15e-9, \
-                (p.name, (tc.value - true) * 1e9, tc.stderr * 1e9)
-        else:
-            assert tc.status == "not_determinable" and tc.reason, p.name
+            assert mc["status"] == "fitted" and mc["t_c_stderr"] > 0
+            assert abs(mc["t_c"] - true) < 4 * mc["t_c_stderr"] and \
+                abs(mc["t_c"] - true) < 15e-9, (p.name, (mc["t_c"] - true) * 1e9)
+        # the reported t_c is the Stage II/III fit's (FE envelope, not the generator's linear
+        # spring: a model difference of up to 7.3 %, docs/inversion.md)
+        assert tc.status == "fitted" and tc.unit == "m" and tc.stderr > 0, p.name
+        assert abs(tc.value / true - 1) < 0.10, (p.name, tc.value, true)
 
 
 def test_milliq_contact_from_the_double_layer(fitted):
@@ -138,7 +141,9 @@ def test_milliq_contact_from_the_double_layer(fitted):
         assert r.quality["contact_method"] == "double-layer"
         assert r.quality["contact_resolved"] is True
         assert r.stage("I").end_method == r.stage("II").start_method == "double-layer"
-        assert r.parameters["t_c"].status == "not_determinable"
+        # t_c from the Stage II/III fit (no model-based contact needed here)
+        assert r.parameters["t_c"].status == "fitted"
+        assert "Stage II/III" in r.parameters["t_c"].model
 
 
 def test_results_are_valid_json_contract(fitted):

@@ -303,3 +303,27 @@ def test_real_curves_never_give_a_determined_p_or_E_e(real_curves):
             for name in ("p", "E_e"):
                 assert r.parameters[name].status != "fitted", (path.name, r.parameters[name])
     assert n >= 3
+
+
+@pytest.mark.bench
+def test_bench_cell_model_and_fit(model, capsys):
+    """Time of one forward evaluation (300 depths) and of fit_curve on a sample curve
+    (after start-up: the table and the gel material are loaded once per process)."""
+    import time
+    from afmcell.fitting.pipeline import fit_file
+    d = np.linspace(1e-9, 330e-9, 300)
+    model(TRUTH, d)
+    best = math.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(50):
+            model(TRUTH, d)
+        best = min(best, (time.perf_counter() - t0) / 50)
+    path = ROOT / "sample_curves" / "milliq" / "milliq_001.csv"
+    next(fit_file(path, FitSettings()))
+    t0 = time.perf_counter()
+    r = next(fit_file(path, FitSettings()))
+    t_fit = time.perf_counter() - t0
+    with capsys.disabled():
+        print(f"\ncell model: {best * 1e3:.3f} ms per 300-point curve; fit_curve "
+              f"{t_fit:.2f} s ({r.models['gel']['nfev']} model evaluations, 3 starts)")

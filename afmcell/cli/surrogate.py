@@ -17,8 +17,10 @@ def _progress(done: int, total: int) -> None:
 def surrogate():
     """Build or check the surrogate (table) of a forward model.
 
-    Forward models: 'fe' (the finite-element model; needs afmcell.fe.scenes) and
-    'test-closed-form' (a closed-form machinery check, not a cell model).
+    Forward models: 'fe' (the finite-element model; needs afmcell.fe.scenes), its reduced
+    tables 'fe-capsule', 'fe-envelope' and 'fe-envelope-t1' (the Stage III table shipped in
+    afmcell/data and used by `afmcell fit`), and 'test-closed-form' (a closed-form machinery
+    check, not a cell model).
     """
 
 

@@ -12,10 +12,13 @@ analytic gel capsule, a stand-in labelled as such) and runs
   are fitted; the hold is recorded;
 - a fit whose reduced chi-square exceeds ``MISFIT_REDCHI`` does not describe the curve (a cell
   or gel that is no coated bacterium): every parameter ``not_determinable``, the statistics
-  kept under ``models.gel``; a parameter at the bound of the box is ``not_determinable``
-  (the data push it outside the model's range);
-- otherwise :mod:`~afmcell.fitting.identify`'s verdicts (``p``/``E_e`` from one slope: the
-  determined combination and the Stage III stiffness with its error, ``--fix E_e=115MPa``).
+  kept under ``models.gel``; a parameter at the bound of the box (or ``p R/(E_e t_e)`` at the
+  envelope table's limit) is ``not_determinable``, and ``p``/``E_e`` block each other there;
+- ``p`` and ``E_e`` count as separated only when both are fitted, ``|r| <= SEPARATION_CORR``
+  and the reduced chi-square is at most ``REDCHI_OK``; otherwise both are
+  ``not_determinable`` with the determined combination and the Stage III stiffness with its
+  error, and ``--fix E_e=115MPa`` / ``--fix p=80kPa``;
+- the table's measured error (``MODEL_REL_ERROR``) is added to the noise in quadrature.
 """
 
 from __future__ import annotations

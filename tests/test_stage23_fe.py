@@ -215,6 +215,8 @@ def test_fix_and_prior_settings_parse_units():
         FitSettings(fix={"k": 1.0})
     with pytest.raises(ParameterError):
         FitSettings(priors={"p": (2e5, 1e5)})
+    with pytest.raises(ParameterError, match="LO:HI"):
+        FitSettings(priors={"p": "50kPa"})
 
 
 def _stage23_fields_ok(params):

@@ -32,7 +32,7 @@ from ..errors import AfmcellError
 from ..params import PARAMS, medium as get_medium
 from .cell_model import CAPSULE_LABEL, CellModel
 from .results import CurveData, ParamResult
-from .stage23 import DEFAULT_BOX, NAMES, fit_stage23
+from .stage23 import DEFAULT_BOX, NAMES, _coords, fit_stage23
 
 MIN_POINTS = 20
 #: the envelope table's measured worst error against fresh FE runs (docs/inversion.md), added
@@ -93,6 +93,7 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1):
             if n not in fix:
                 fix[n] = held[n] = PARAMS[n].default
                 priors.pop(n, None)
+    _coords(None, st.fix, st.priors)        # the user's values outside the box: an input error
     c0, c0_src = _bath(st, curve)
     R = st.cell_radius or PARAMS["R"].default
     R_src = "settings (cell_radius)" if st.cell_radius else "Table 1 default (350 nm)"

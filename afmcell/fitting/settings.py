@@ -43,6 +43,9 @@ def _stage23_values(given, what):
         if what == "priors":
             if isinstance(v, str):
                 v = v.split(":")
+            if len(v) != 2:
+                raise ParameterError(f"prior range of {name}: give LO:HI with units, e.g. "
+                                     "p=50kPa:150kPa")
             lo, hi = (_stage23_value(name, x) for x in v)
             if not lo < hi:
                 raise ParameterError(f"prior range of {name}: need lo < hi, got {lo:g}, {hi:g}")

@@ -125,7 +125,8 @@ def _coords(box, fix, priors):
             v = float(fix[n])
             PARAMS[n].check(v)
             if not (lo <= v <= hi):
-                raise ParameterError(f"fixed {n} = {v:g} is outside the model's box [{lo:g}, {hi:g}]")
+                raise ParameterError(f"fixed {n} = {v:g} {PARAMS[n].unit} is outside the model's "
+                                     f"box [{lo:g}, {hi:g}] {PARAMS[n].unit}")
             fixed[n] = v
             continue
         if n in (priors or {}):

@@ -125,7 +125,8 @@ def _coords(box, fix, priors):
             v = float(fix[n])
             PARAMS[n].check(v)
             if not (lo <= v <= hi):
-                raise ParameterError(f"fixed {n} = {v:g} is outside the model's box [{lo:g}, {hi:g}]")
+                raise ParameterError(f"fixed {n} = {v:g} {PARAMS[n].unit} is outside the model's "
+                                     f"box [{lo:g}, {hi:g}] {PARAMS[n].unit}")
             fixed[n] = v
             continue
         if n in (priors or {}):
@@ -144,10 +145,13 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                 double_layer: Callable | None = None, other_params: Mapping | None = None,
                 profile=False, compare: bool = True, hertz: Callable | None = None,
                 corr_threshold: float = 0.95, rel_stderr_max: float = 0.5,
-                max_nfev: int = 400, model_name: str = "gel") -> Stage23Result:
+                max_nfev: int = 400, model_name: str = "gel",
+                model_rel_error: float = 0.0) -> Stage23Result:
     """Fit Stages II/III; see the module docstring. ``depth`` [m] from first contact with the
     capsule surface, ``force`` [N] (baseline removed), ``noise`` [N] per point; ``profile``:
-    ``True`` (every free parameter) or an iterable of names to profile."""
+    ``True`` (every free parameter) or an iterable of names to profile; ``model_rel_error``:
+    the forward model's relative error (e.g. a surrogate's measured error against the FE),
+    added to the noise in quadrature so that it is not read as information."""
     d = np.asarray(depth, dtype=float)
     f = np.asarray(force, dtype=float)
     if d.shape != f.shape or d.size < 8:
@@ -176,7 +180,9 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                 m = np.asarray(model(physical(qvals), d), dtype=float) + dl
         except (ParameterError, ConvergenceError):      # outside the table, a failed run
             return np.full(d.shape, BAD_RESIDUAL)
-        r = (f - m) / noise
+        # the forward model's own (measured) relative error, in quadrature with the noise
+        sig = np.sqrt(noise ** 2 + (model_rel_error * m) ** 2) if model_rel_error else noise
+        r = (f - m) / sig
         return np.where(np.isfinite(r), r, BAD_RESIDUAL)
 
     def userfcn(params):
@@ -251,7 +257,8 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     if k3 is not None:
         combo_out["stage3_stiffness"] = k3
         for key in list(combos):
-            combos[key] += f", Stage III stiffness k = {k3['value']:.4g} N/m"
+            combos[key] += (f", Stage III stiffness k = {k3['value']:.4g} "
+                            f"+- {k3['stderr']:.2g} N/m")
     verdicts = identify.assess(free, list(t_best), list(se_t), cov_t, log=logs,
                                corr_threshold=corr_threshold, rel_stderr_max=rel_stderr_max,
                                profiles=profiles, combos=combos)
@@ -270,6 +277,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
            "valid": bool(res.success), "chisqr": chi2, "redchi": redchi, "n_points": n_pts,
            "n_free": k, "aic": chi2 + 2 * k, "bic": chi2 + k * math.log(n_pts),
            "nfev": int(sum(r[2].nfev for r in runs)), "noise": noise, "error_scale": scale,
+           "model_rel_error": model_rel_error,
            "stage2_peak_snr": snr2,
            "starts": [{"chisqr": r[0], "q": {n: float(r[2].params[n].value) for n in free}}
                       for r in runs],

@@ -8,6 +8,7 @@ from afmcell.fe.elements import Q9_LOCAL, q9_shape, quadrature
 from afmcell.fe.materials import Gel, MaterialTable, NeoHookean
 from afmcell.fe.mesh import flat_mesh
 from afmcell.physics import gel as G
+from afmcell.physics.gel_numpy import gel_energy_numpy, gel_point_numpy
 
 
 def test_q9_shape_functions_interpolate_and_sum_to_one():
@@ -105,11 +106,10 @@ def test_neohookean_element_matches_finite_differences():
     _fd_element_checks(MaterialTable({0: NeoHookean(1e6, 0.3)}), m, 1e-9)
 
 
-@pytest.mark.parametrize("vwc0,kernel", [(1e-6, "section1"), (2e-3, "section1"),
-                                         (2e-3, "reference")])
-def test_gel_element_matches_finite_differences(vwc0, kernel):
+@pytest.mark.parametrize("vwc0", [1e-6, 2e-3])
+def test_gel_element_matches_finite_differences(vwc0):
     m = flat_mesh([(50e-9, 1)], 60e-9, 10e-9, grading=1.3)
-    _fd_element_checks(MaterialTable({1: Gel(vwc0 / 3e-29, kernel=kernel)}), m, 2e-10)
+    _fd_element_checks(MaterialTable({1: Gel(vwc0 / 3e-29)}), m, 2e-10)
 
 
 def _props(gel):
@@ -119,9 +119,8 @@ def _props(gel):
     return props
 
 
-@pytest.mark.parametrize("kernel", ["section1", "reference"])
-def test_gel_free_swollen_state_is_stress_free_and_small_strain_modulus(kernel):
-    gel = Gel(2e-3 / 3e-29, kernel=kernel)
+def test_gel_free_swollen_state_is_stress_free_and_small_strain_modulus():
+    gel = Gel(2e-3 / 3e-29)
     props = _props(gel)
     W, tau, D, st = K.material_point(gel.code, props, np.array([1.0, 0, 0, 1.0, 1.0]))
     assert st == 0 and abs(W) <= 1e-12 * gel.params.p_scale
@@ -137,31 +136,50 @@ def test_gel_free_swollen_state_is_stress_free_and_small_strain_modulus(kernel):
     assert E == pytest.approx(float(E0), rel=1e-6)
 
 
+_VOIGT = [(0, 0), (1, 1), (2, 2), (0, 1)]       # rr, zz, tt, rz (engineering shear)
+
+
+def _F3(F5):
+    """(Frr, Frz, Fzr, Fzz, Ftt) -> the 3x3 F' in the (r, z, theta) frame."""
+    return np.array([[F5[0], F5[1], 0.0], [F5[2], F5[3], 0.0], [0.0, 0.0, F5[4]]])
+
+
 @pytest.mark.parametrize("vwc0", [1e-6, 1e-4, 2e-3])
-def test_section1_gel_kernel_equals_independent_reference(vwc0):
-    """H3's Section 1 kernel and the Section 2 reference: same stress, tangent, energy."""
-    a, b = Gel(vwc0 / 3e-29), Gel(vwc0 / 3e-29, kernel="reference")
-    pa, pb_ = _props(a), _props(b)
+def test_element_gel_material_equals_numpy_twin(vwc0):
+    """The element kernel's gel (material code MAT_GEL: Section 1's gel_axi with W(I) taken off)
+    against the independent pure-numpy twin (physics.gel_numpy): stress, tangent, energy."""
+    gel = Gel(vwc0 / 3e-29)
+    props = _props(gel)
+    prm = props[:6]                          # the twin's [n, chi, a, c, lambda0, kT/v_w]
+    W0, st0 = gel_energy_numpy(np.eye(3), prm)
+    assert st0 == 0
     rng = np.random.default_rng(3)
     for _ in range(20):
         F = np.array([1, 0, 0, 1, 1.0]) + rng.uniform(-0.4, 0.4, 5)
         F[[0, 3, 4]] = np.abs(F[[0, 3, 4]]) + 0.05
-        Wa, ta, Da, sa = K.material_point(a.code, pa, F)
-        Wb, tb, Db, sb = K.material_point(b.code, pb_, F)
-        assert sa == sb == 0
-        sc = np.abs(ta).max() + a.shear_modulus
-        assert np.allclose(ta, tb, rtol=0, atol=1e-9 * sc)
-        assert np.allclose(Da, Db, rtol=0, atol=1e-9 * np.abs(Da).max())
-        assert Wa == pytest.approx(Wb, rel=1e-7, abs=1e-9 * a.shear_modulus)
+        Wk, tk, Dk, sk = K.material_point(gel.code, props, F)
+        tau, cs, _, _, sn = gel_point_numpy(_F3(F), prm)
+        Wn, _ = gel_energy_numpy(_F3(F), prm)
+        assert sk == 0 and sn == 0
+        tv = np.array([tau[i, j] for i, j in _VOIGT])
+        Dv = np.array([[cs[i, j, k, l] for k, l in _VOIGT] for i, j in _VOIGT])
+        sc = np.abs(tv).max() + gel.shear_modulus
+        # observed: 4e-16, 9e-16, 9e-15
+        assert np.allclose(tk, tv, rtol=0, atol=1e-12 * sc)
+        assert np.allclose(Dk, Dv, rtol=0, atol=1e-12 * np.abs(Dv).max())
+        assert Wk == pytest.approx(Wn - W0, rel=1e-10, abs=1e-12 * gel.shear_modulus)
 
 
 def test_gel_barrier_and_inversion_status():
-    for kernel in ("section1", "reference"):
-        gel = Gel(1e-6 / 3e-29, kernel=kernel)
-        j_dry = 1.0 / gel.lambda0 ** 3
-        s = j_dry ** 0.5 * 0.99   # J' = s^2 < dry
-        *_, st = K.material_point(gel.code, _props(gel), np.array([s, 0, 0, s, 1.0]))
-        assert st == 2
+    gel = Gel(1e-6 / 3e-29)
+    j_dry = 1.0 / gel.lambda0 ** 3
+    s = j_dry ** 0.5 * 0.99   # J' = s^2 < dry
+    F5 = np.array([s, 0, 0, s, 1.0])
+    *_, st = K.material_point(gel.code, _props(gel), F5)
+    assert st == 2
+    # the numpy twin agrees that this state is past the dry barrier (its status 3)
+    *_, st_np = gel_point_numpy(_F3(F5), _props(gel)[:6])
+    assert st_np == 3
     *_, st = K.material_point(K.MAT_NEOHOOKE, np.array([1.0, 1.0, 0, 0, 0, 0, 0, 0]),
                               np.array([-1.0, 0, 0, 1.0, 1.0]))
     assert st == 1

@@ -8,15 +8,16 @@ from afmcell.fe.materials import Gel, MaterialTable
 from afmcell.fe.mesh import flat_mesh
 from afmcell.fe.newton import Evaluation, NewtonOptions, newton
 from afmcell.physics import gel as G
+from afmcell.physics.gel_numpy import gel_point_numpy
 
 H, W = 100e-9, 60e-9
 
 
-def _compress(vwc0, eps, kernel="section1", n_steps=4):
+def _compress(vwc0, eps, n_steps=4):
     """Block [0, W] x [0, H]: bottom u_z = 0, top u_z = -eps H (permeable frictionless platens),
     axis u_r = 0, side free; returns (sigma_zz from the top reaction, lateral stretch ratio)."""
     m = flat_mesh([(H, 1)], W, 20e-9, grading=1.2, near_width=20e-9)
-    gel = Gel(vwc0 / 3e-29, kernel=kernel)
+    gel = Gel(vwc0 / 3e-29)
     asm = Assembler(m, MaterialTable({1: gel}))
     X = m.nodes
     top = np.flatnonzero(np.isclose(X[:, 1], H))
@@ -62,8 +63,16 @@ def test_homogeneous_compression_equals_eq27(vwc0, eps):
     assert sig_c < 0
 
 
-def test_reference_kernel_gives_the_same_compression():
-    s1, l1, _ = _compress(2e-3, 0.4, "section1", n_steps=2)
-    s2, l2, _ = _compress(2e-3, 0.4, "reference", n_steps=2)
-    assert s1 == pytest.approx(s2, rel=1e-9)
-    assert np.allclose(l1, l2, rtol=1e-10)
+def test_compression_equals_numpy_twin_nominal_stress():
+    """The FE block (Section 1 kernel) against the independent numpy twin at the same
+    homogeneous F' = diag(lateral, 1 - eps, lateral): the platen's stress per swollen area is
+    the twin's first Piola P'_zz, and the free side carries P'_rr = 0."""
+    eps = 0.4
+    sigma, lat, gel = _compress(2e-3, eps, n_steps=2)
+    lam = float(np.mean(lat))
+    assert np.allclose(lat, lam, rtol=1e-10, atol=0)        # homogeneous
+    prm = gel.props()[:6]
+    _, _, P, _, st = gel_point_numpy(np.diag([lam, 1.0 - eps, lam]), prm)
+    assert st == 0
+    assert sigma == pytest.approx(P[1, 1], rel=1e-9)
+    assert abs(P[0, 0]) <= 1e-9 * abs(P[1, 1])

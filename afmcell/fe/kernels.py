@@ -369,57 +369,14 @@ def gel_bench_noop(F, out):
 #       W = mu/2 (I1 - 3 - 2 ln J) + lambda/2 (ln J)^2; same small-strain E, nu as Hooke.
 #   MAT_GEL = 1: the capsule gel of Section 1 (gel_axi, H3), props = its prm + (W_ref,) so that
 #       the energy is zero in the free-swollen state (keeps the line search's energy small).
-#   MAT_GEL_REF = 2: charged gel of theory.md §2.4 in the free-swollen reference (an
-#       implementation independent of Section 1, used to cross-check it),
-#       props = (kT/v_w, N v_w, chi, |z0| C0 v_w, c0 v_w, lambda0).
+#   (Section 1 is checked against the independent numpy twin afmcell/physics/gel_numpy.py.)
 # Both have the form tau = mu_n (b - I) + J f'(J) I, whose spatial (Kirchhoff) tangent is
 #   c = (J f' + J^2 f'') I(x)I + (mu_n - J f') (d_ik d_jl + d_il d_jk),
-# so one code path builds the 4x4 Voigt matrix (rr, zz, tt, rz; engineering shear).
+# so the 4x4 Voigt matrix (rr, zz, tt, rz; engineering shear) has one form (gel_axi builds its own).
 MAT_NEOHOOKE = 0
 MAT_GEL = 1
-MAT_GEL_REF = 2
 
 TWO_PI = 2.0 * np.pi
-
-
-@njit(**JIT)
-def _log1m_plus(x):
-    """``log(1 - x) + x`` for 0 <= x < 1 without cancellation."""
-    if x < 0.05:
-        s = 0.0
-        p = x * x
-        for k in range(2, 40):
-            s -= p / k
-            p *= x
-        return s
-    return np.log1p(-x) + x
-
-
-@njit(**JIT)
-def _gel_f(J, chi, a, c):
-    """Normalised volumetric free energy f(J) of the gel (dry reference), f' = -Pi v_w / kT."""
-    x = 1.0 / J
-    jw = J - 1.0
-    # (J - 1) ln(1 - 1/J) - chi / J
-    fpol = jw * np.log1p(-x) - chi * x
-    if c > 0.0:
-        s = np.sqrt(a * a + 4.0 * c * c * jw * jw)
-        fion = -(a * a / (s + 2.0 * c * jw) - a * np.arcsinh(a / (2.0 * c * jw)))
-    else:
-        fion = -a * np.log(jw)
-    return fpol + fion
-
-
-@njit(**JIT)
-def _gel_f12(J, chi, a, c):
-    """(J f'(J), J^2 f''(J)) of the normalised gel energy (dry reference)."""
-    x = 1.0 / J
-    jw = J - 1.0
-    t = a / jw
-    st = np.sqrt(t * t + 4.0 * c * c)
-    f1 = _log1m_plus(x) + chi * x * x - t * t / (st + 2.0 * c)
-    f2 = x * x / jw - 2.0 * chi * x * x * x + t * t / (jw * st)
-    return J * f1, J * J * f2
 
 
 @njit(**JIT)
@@ -441,40 +398,18 @@ def _material(code, props, frr, frz, fzr, fzz, ftt, tau, D):
         if st != 0:
             return np.inf, Jp, 1 if st == GEL_INVERTED else 2
         return W - props[6], Jp, 0
-    if code == MAT_NEOHOOKE:
-        lam = props[0]
-        mu = props[1]
-        lnJ = np.log(J)
-        mun = mu
-        jf1 = lam * lnJ
-        jf2 = lam * (1.0 - lnJ)
-        W = 0.5 * mu * (brr + bzz + btt - 3.0 - 2.0 * lnJ) + 0.5 * lam * lnJ * lnJ
-        sc = 1.0
-        b2 = 1.0
-    else:  # MAT_GEL_REF
-        kv = props[0]
-        nv = props[1]
-        chi = props[2]
-        a = props[3]
-        c = props[4]
-        l0 = props[5]
-        l03 = l0 * l0 * l0
-        Jd = l03 * J
-        if not Jd > 1.0 + 1e-12:
-            return np.inf, J, 2
-        sc = kv / l03
-        b2 = l0 * l0
-        mun = nv * sc
-        j1, j2 = _gel_f12(Jd, chi, a, c)
-        jf1 = j1 * sc
-        jf2 = j2 * sc
-        W = sc * (0.5 * nv * (b2 * (brr + bzz + btt - 3.0) - 2.0 * np.log(J))
-                  + _gel_f(Jd, chi, a, c) - _gel_f(l03, chi, a, c))
-    # tau = mu_n (b2 b - I) + J f' I
-    tau[0] = mun * (b2 * brr - 1.0) + jf1
-    tau[1] = mun * (b2 * bzz - 1.0) + jf1
-    tau[2] = mun * (b2 * btt - 1.0) + jf1
-    tau[3] = mun * b2 * brz
+    # MAT_NEOHOOKE
+    lam = props[0]
+    mun = props[1]
+    lnJ = np.log(J)
+    jf1 = lam * lnJ
+    jf2 = lam * (1.0 - lnJ)
+    W = 0.5 * mun * (brr + bzz + btt - 3.0 - 2.0 * lnJ) + 0.5 * lam * lnJ * lnJ
+    # tau = mu_n (b - I) + J f' I
+    tau[0] = mun * (brr - 1.0) + jf1
+    tau[1] = mun * (bzz - 1.0) + jf1
+    tau[2] = mun * (btt - 1.0) + jf1
+    tau[3] = mun * brz
     lam_e = jf1 + jf2
     mu_e = mun - jf1
     for i in range(4):

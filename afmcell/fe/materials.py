@@ -67,17 +67,11 @@ class Gel:
     def lambda0(self) -> float:
         return float(np.ravel(_gel.free_swelling(self.c0, self.params).lambda0)[0])
 
-    kernel: str = "section1"   # or "reference": the independent kernel of Section 2
-
-    @property
-    def code(self) -> int:
-        return K.MAT_GEL if self.kernel == "section1" else K.MAT_GEL_REF
+    code = K.MAT_GEL   # Section 1's gel_axi (tested against physics.gel_numpy)
 
     def props(self) -> np.ndarray:
+        """Section 1's prm [n, chi, a, c0 v_w, lambda0, kT/v_w] and W(I) (energy zero at F' = I)."""
         g = self.params
-        if self.kernel == "reference":
-            return np.array([g.p_scale, g.n, g.chi, g.a, self.c0 * g.v_w, self.lambda0],
-                            dtype=np.float64)
         prm = np.array([g.n, g.chi, g.a, self.c0 * g.v_w, self.lambda0, g.p_scale, 0.0],
                        dtype=np.float64)
         W0, _, st = K.gel_axi(prm, 1.0, 0.0, 0.0, 1.0, 1.0, np.zeros(4), np.zeros((4, 4)))

@@ -52,13 +52,6 @@ def test_flat_run_writes_csv_json_and_plots(tmp_path, capsys):
     assert (tmp_path / "c_mesh.png").stat().st_size > 1000
 
 
-def test_json_stdout_is_only_json(capsys):
-    r = _run(["--depth", "6nm", "--steps", "2", "--json"], capsys)
-    assert r.returncode == 0, r.stderr
-    rec = json.loads(r.stdout)
-    assert rec["curve"]["depth_m"][-1] == pytest.approx(6e-9)
-
-
 def test_bad_input_is_usage_error_without_traceback():
     base = [sys.executable, "-m", "afmcell"] + ARGS
     for bad, word in ((["--tc", "-3nm"], "tc"), (["--mesh", "huge"], "--mesh")):
@@ -75,3 +68,38 @@ def test_stopped_run_exits_nonzero_with_depth_reached(tmp_path, capsys):
     assert "Traceback" not in r.stderr
     rec = json.loads((tmp_path / "s.json").read_text())
     assert rec["converged"] is False and rec["depth_reached_m"] < 100e-9
+
+
+def test_json_stdout_is_only_json_with_jit_apart_and_none_in_a_second_run(capsys):
+    recs = []
+    for _ in range(2):
+        r = _run(["--depth", "6nm", "--steps", "2", "--json"], capsys)
+        assert r.returncode == 0, r.stderr
+        recs.append(json.loads(r.stdout))
+    for rec in recs:
+        assert rec["curve"]["depth_m"][-1] == pytest.approx(6e-9)
+        t = rec["timings_s"]
+        for key in ("jit", "jit_compile", "jit_cache_load", "solve"):
+            assert t[key] >= 0.0
+        assert t["jit"] == pytest.approx(t["jit_compile"] + t["jit_cache_load"])
+        assert rec["jit_s"] == t["jit"] and rec["wall_time_s"] == t["solve"]
+        assert rec["wall_time_total_s"] == pytest.approx(rec["wall_time_s"] + rec["jit_s"])
+    # the same scene again in this process: every kernel is loaded, no JIT at all
+    assert recs[1]["jit_s"] == 0.0 and recs[1]["jit_compiled_signatures"] == 0
+    assert recs[1]["wall_time_total_s"] == recs[1]["wall_time_s"]
+
+
+def test_jit_timer_sees_a_new_signature_once():
+    """A signature this process has not used (float32) is compiled or loaded from the cache
+    inside the first timer and costs nothing in the second."""
+    import numpy as np
+
+    from afmcell.fe import kernels as K
+    J = np.linspace(1.5, 3.0, 4, dtype=np.float32)
+    out = [np.zeros(4, np.float32), np.zeros(4, np.float32)]
+    with K.jit_timer() as first:
+        K.gel_pi_batch(J, J - 1, 0.2, 3.96e-3, 1.8e-3, *out)
+    with K.jit_timer() as second:
+        K.gel_pi_batch(J, J - 1, 0.2, 3.96e-3, 1.8e-3, *out)
+    assert first.total > 0.0 and first.compile + first.cache_load == pytest.approx(first.total)
+    assert second.total == 0.0 and second.compiled == 0

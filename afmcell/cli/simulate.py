@@ -2,7 +2,7 @@
 
 Writes the force-depth curve (CSV with units; depth from first contact with the capsule
 surface after turgor) and a JSON record (parameters, mesh, dofs, increments, Newton
-iterations, wall time, status). The tip angle is the cone's HALF-angle.
+iterations, wall time of the solve and, apart, numba's JIT time, status). The tip angle is the cone's HALF-angle.
 """
 
 from __future__ import annotations
@@ -126,13 +126,16 @@ def simulate(geometry, t_c, t_e, R, E_e, nu, p, N, chi, z0, C0, c0_text, R_t, ha
                      chi=chi, z0=z0, C0=C0, c0=c0, R_t=R_t, half_angle=half_angle,
                      depth=depth, steps=steps, mesh=_mesh_choice(mesh_text), support=support,
                      solver=solver, max_step=max_step, wall_limit=wall_limit)
+    from ..fe.kernels import jit_timer
     prog = _Progress(depth, enabled=True)
     try:
-        res = run(spec, progress=prog)
+        with jit_timer() as jit:
+            res = run(spec, progress=prog)
     finally:
         prog.close()
     record = res.to_dict()
     record["note"] = ANGLE_NOTE
+    solve_s = _split_jit(record, res.wall_time, jit)
     d, fc = np.asarray(res.depth), np.asarray(res.force)
     f_dl = None
     if with_double_layer:
@@ -167,7 +170,8 @@ def simulate(geometry, t_c, t_e, R, E_e, nu, p, N, chi, z0, C0, c0_text, R_t, ha
         click.echo(f"status: {res.status}; depth reached {res.depth_reached * 1e9:.4g} nm of "
                    f"{depth * 1e9:.4g} nm; {res.increments} increments, "
                    f"{res.newton_iterations} Newton iterations; {res.mesh['elements']} "
-                   f"elements, {res.mesh['dofs']} dofs; wall time {res.wall_time:.3g} s")
+                   f"elements, {res.mesh['dofs']} dofs; wall time {solve_s:.3g} s "
+                   f"(+ JIT {jit.total:.3g} s)")
         click.echo(ANGLE_NOTE + f" ({math.degrees(half_angle):.4g} deg)")
         if len(res.force):
             click.echo(f"force at {res.depth[-1] * 1e9:.4g} nm: {res.force[-1] * 1e9:.6g} nN")
@@ -177,6 +181,23 @@ def simulate(geometry, t_c, t_e, R, E_e, nu, p, N, chi, z0, C0, c0_text, R_t, ha
         raise ConvergenceError(f"simulation stopped: {res.status} (depth reached "
                                f"{res.depth_reached * 1e9:.4g} nm of {depth * 1e9:.4g} nm)",
                                reason=res.status)
+
+
+def _split_jit(record: dict, wall: float, jit) -> float:
+    """Put numba's JIT time (compile or cache load during this run) beside the solve's.
+
+    ``wall_time_s`` becomes the wall time without JIT, ``wall_time_total_s`` keeps it, and
+    ``jit_s`` / ``timings_s.jit*`` say how much was JIT (compiling on a cold cache, loading
+    from a warm one, 0 when this process has run the kernels already). The split of
+    ``timings_s`` (assembly, factorisation, contact, overhead) still holds the first calls' JIT.
+    Returns the solve's wall time [s]."""
+    solve = max(float(wall) - jit.total, 0.0)
+    record["wall_time_s"] = solve
+    record["wall_time_total_s"] = float(wall)
+    record["jit_s"] = jit.total
+    record.setdefault("timings_s", {}).update(jit.as_dict(), solve=solve)
+    record["jit_compiled_signatures"] = jit.compiled
+    return solve
 
 
 def _plots(stem, res, d, fc, f_dl):

@@ -9,10 +9,15 @@ Sections:
   1. capsule gel material (charged polyelectrolyte gel, theory.md §2.4, fe_notes.md)
   2. element kernels, assembly and contact (the FE model)
   3. follower pressure (turgor on the envelope's inner face; H4b)
+  4. JIT accounting (plain Python: how long numba spent compiling or loading from its cache)
 """
 
 from __future__ import annotations
 
+import contextlib
+import time
+
+import numba.core.event as _nev
 import numpy as np
 from numba import njit
 
@@ -962,3 +967,74 @@ def pressure_kernel(X, u, edges, p, emap, R, data, mode):
 
 
 # (end of section 3)
+
+
+# =====================================================================================
+# Section 4: JIT accounting
+# =====================================================================================
+# numba holds its (re-entrant) global compiler lock while it compiles a new signature or loads
+# one from the on-disk cache, and broadcasts "numba:compiler_lock" around it, "numba:compile"
+# around a real compile only. A call of an already loaded signature takes neither.
+
+
+class _Outermost(_nev.Listener):
+    """numba event listener: time and count of the outermost START..END spans."""
+
+    def __init__(self):
+        self.depth, self.count, self.seconds, self._t = 0, 0, 0.0, 0.0
+
+    def on_start(self, event):
+        if self.depth == 0:
+            self._t = time.perf_counter()
+        self.depth += 1
+
+    def on_end(self, event):
+        self.depth -= 1
+        if self.depth == 0:
+            self.seconds += time.perf_counter() - self._t
+            self.count += 1
+
+
+class JitTime:
+    """What :func:`jit_timer` measured [s]: ``total`` = ``compile`` + ``cache_load``."""
+
+    def __init__(self, lock: _Outermost, comp: _Outermost):
+        self._lock, self._comp = lock, comp
+
+    @property
+    def total(self) -> float:
+        return self._lock.seconds
+
+    @property
+    def compile(self) -> float:
+        return min(self._comp.seconds, self._lock.seconds)
+
+    @property
+    def cache_load(self) -> float:
+        return max(self._lock.seconds - self._comp.seconds, 0.0)
+
+    @property
+    def compiled(self) -> int:
+        """Number of (outermost) signatures compiled, not found in the cache."""
+        return self._comp.count
+
+    def as_dict(self) -> dict:
+        return {"jit": self.total, "jit_compile": self.compile,
+                "jit_cache_load": self.cache_load}
+
+
+@contextlib.contextmanager
+def jit_timer():
+    """``with jit_timer() as t: ...``: JIT time of every numba function first called inside the
+    block (compile, or load from the cache); ``t.total`` is 0 when all were already loaded."""
+    lock, comp = _Outermost(), _Outermost()
+    _nev.register("numba:compiler_lock", lock)
+    _nev.register("numba:compile", comp)
+    try:
+        yield JitTime(lock, comp)
+    finally:
+        _nev.unregister("numba:compile", comp)
+        _nev.unregister("numba:compiler_lock", lock)
+
+
+# (end of section 4)

@@ -30,3 +30,43 @@ def real_curves():
     if REAL_CURVES is None:
         pytest.skip("../shared/real_curves/ is not present")
     return REAL_CURVES
+
+
+@pytest.fixture
+def fake_fe_scenes(monkeypatch):
+    """Install a stand-in ``afmcell.fe.scenes`` for this test: ``fake_fe_scenes(simulate)``
+    returns the module, with a ``SceneSpec`` holding the scene API's fields and Table 1
+    defaults and the given ``simulate(spec, *, progress=None, keep_u=True)``."""
+    import math
+    import sys
+    import types
+    from dataclasses import dataclass
+
+    @dataclass(frozen=True)
+    class SceneSpec:
+        geometry: str = "sphere"
+        t_c: float = 320e-9
+        t_e: float = 26e-9
+        R: float = 350e-9
+        E_e: float = 115e6
+        nu: float = 0.3
+        p: float = 80e3
+        N: float = 2.6e23
+        chi: float = 0.2
+        z0: float = -4.0
+        C0: float = 3.3e25
+        c0: float = 1e-6 / 3e-29
+        R_t: float = 20e-9
+        half_angle: float = math.radians(15)
+        depth: float = 400e-9
+        steps: int = 40
+        mesh: object = "default"
+        solver: str = "auto"
+        wall_limit: float = 600.0
+
+    def install(simulate):
+        mod = types.ModuleType("afmcell.fe.scenes")
+        mod.SceneSpec, mod.simulate = SceneSpec, simulate
+        monkeypatch.setitem(sys.modules, "afmcell.fe.scenes", mod)
+        return mod
+    return install

@@ -177,16 +177,23 @@ def test_result_feeds_the_json_contract():
     assert back.parameters["t_c"].unit == "m"
 
 
+def _toy_surrogate(nodes, u_nodes, **kw):
+    """A cubic table of ``toy`` over the (t_c, N, p, E_e) box; ``nodes`` = (t_c, others),
+    ``u_nodes`` = (geometric points in u < 0.7, linear points in 0.7..1.6)."""
+    from afmcell.fitting import surrogate as S
+    n_t, n_o = nodes
+    axes = [S.Axis("t_c", 200e-9, 400e-9, n_t), S.Axis("N", 1e24, 1e26, n_o, "log"),
+            S.Axis("p", 2e4, 3e5, n_o, "log"), S.Axis("E_e", 2e7, 5e8, n_o, "log")]
+    u = S.Axis.graded("u", np.concatenate([np.geomspace(0.01, 0.7, u_nodes[0]),
+                                           np.linspace(0.7, 1.6, u_nodes[1])]), "log")
+    sur = S.build(toy, axes, u, reduction=S.Reduction([a.name for a in axes], depth_scale="t_c"),
+                  **kw)
+    return sur, axes
+
+
 def test_fit_through_a_surrogate_of_the_forward_model():
     # the acceptance path in miniature: data from the forward model, fitted via its table
-    from afmcell.fitting import surrogate as S
-    axes = [S.Axis("t_c", 200e-9, 400e-9, 6), S.Axis("N", 1e24, 1e26, 5, "log"),
-            S.Axis("p", 2e4, 3e5, 5, "log"), S.Axis("E_e", 2e7, 5e8, 5, "log")]
-    u = S.Axis.graded("u", np.concatenate([np.geomspace(0.01, 0.7, 16), np.linspace(0.7, 1.6, 61)]),
-                      "log")
-    sur = S.build(toy, axes, u,
-                  reduction=S.Reduction([a.name for a in axes], depth_scale="t_c"),
-                  stages={"II": (0, 0.95), "III": (0.95, 2)})
+    sur, axes = _toy_surrogate((6, 5), (16, 61), stages={"II": (0, 0.95), "III": (0.95, 2)})
     from afmcell.fitting.surrogate_store import check
     rep = check(sur, toy, 10, seed=5)
     assert rep.passes(0.02), rep.stages
@@ -201,12 +208,7 @@ def test_fit_through_a_surrogate_of_the_forward_model():
 @pytest.mark.bench
 def test_bench_fit_time_through_a_4d_surrogate():
     import time
-    from afmcell.fitting import surrogate as S
-    axes = [S.Axis("t_c", 200e-9, 400e-9, 6), S.Axis("N", 1e24, 1e26, 5, "log"),
-            S.Axis("p", 2e4, 3e5, 5, "log"), S.Axis("E_e", 2e7, 5e8, 5, "log")]
-    u = S.Axis.graded("u", np.concatenate([np.geomspace(0.01, 0.7, 16), np.linspace(0.7, 1.6, 61)]),
-                      "log")
-    sur = S.build(toy, axes, u, reduction=S.Reduction([a.name for a in axes], depth_scale="t_c"))
+    sur, axes = _toy_surrogate((6, 5), (16, 61))
     model = stage23.surrogate_model(sur)
     d, f = data(12)
     model(TRUE, d)
@@ -277,12 +279,7 @@ def test_recovery_campaign_over_the_box():
 
 
 def test_refine_polishes_a_surrogate_optimum_with_the_forward_model():
-    from afmcell.fitting import surrogate as S
-    axes = [S.Axis("t_c", 200e-9, 400e-9, 5), S.Axis("N", 1e24, 1e26, 4, "log"),
-            S.Axis("p", 2e4, 3e5, 4, "log"), S.Axis("E_e", 2e7, 5e8, 4, "log")]
-    u = S.Axis.graded("u", np.concatenate([np.geomspace(0.01, 0.7, 12), np.linspace(0.7, 1.6, 31)]),
-                      "log")
-    sur = S.build(toy, axes, u, reduction=S.Reduction([a.name for a in axes], depth_scale="t_c"))
+    sur, axes = _toy_surrogate((5, 4), (12, 31))
     box = {a.name: (a.lo, a.hi, a.scale) for a in axes}
     d, f = data(14)
     first = stage23.fit_stage23(d, f, stage23.surrogate_model(sur), noise=NOISE, box=box,

@@ -6,7 +6,6 @@ theory.md §8 formulas when this build does not have it)."""
 import math
 import sys
 import types
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -51,31 +50,7 @@ def _full(spec, d):
 
 
 @pytest.fixture
-def stand_ins(monkeypatch):
-    scenes = types.ModuleType("afmcell.fe.scenes")
-
-    @dataclass(frozen=True)
-    class SceneSpec:
-        geometry: str = "sphere"
-        t_c: float = 320e-9
-        t_e: float = 26e-9
-        R: float = 350e-9
-        E_e: float = 115e6
-        nu: float = 0.3
-        p: float = 80e3
-        N: float = 2.6e23
-        chi: float = 0.2
-        z0: float = -4.0
-        C0: float = 3.3e25
-        c0: float = 1e-6 / 3e-29
-        R_t: float = 20e-9
-        half_angle: float = math.radians(15)
-        depth: float = 400e-9
-        steps: int = 40
-        mesh: object = "default"
-        solver: str = "auto"
-        wall_limit: float = 600.0
-
+def stand_ins(monkeypatch, fake_fe_scenes):
     def simulate(spec, *, progress=None, keep_u=True):
         d = spec.depth * np.arange(1, spec.steps + 1) / spec.steps
         if spec.geometry == "flat":
@@ -87,8 +62,7 @@ def stand_ins(monkeypatch):
             f = _full(spec, d)
         return types.SimpleNamespace(depth=d, force=f, status="ok", depth_reached=float(d[-1]))
 
-    scenes.SceneSpec, scenes.simulate = SceneSpec, simulate
-    monkeypatch.setitem(sys.modules, "afmcell.fe.scenes", scenes)
+    scenes = fake_fe_scenes(simulate)
     import importlib.util
     if importlib.util.find_spec("afmcell.physics.shell") is None:
         shell = types.ModuleType("afmcell.physics.shell")

@@ -1,9 +1,6 @@
 """The FE plug-in path, exercised with a stand-in ``afmcell.fe.scenes`` that has the scene API
 (SceneSpec / simulate / SimResult fields) of issue 4 and a closed-form curve."""
-import math
-import sys
 import types
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -22,31 +19,7 @@ def _curve(spec, d):
 
 
 @pytest.fixture
-def fake_scenes(monkeypatch):
-    mod = types.ModuleType("afmcell.fe.scenes")
-
-    @dataclass(frozen=True)
-    class SceneSpec:
-        geometry: str = "sphere"
-        t_c: float = 320e-9
-        t_e: float = 26e-9
-        R: float = 350e-9
-        E_e: float = 115e6
-        nu: float = 0.3
-        p: float = 80e3
-        N: float = 2.6e23
-        chi: float = 0.2
-        z0: float = -4.0
-        C0: float = 3.3e25
-        c0: float = 1e-6 / 3e-29
-        R_t: float = 20e-9
-        half_angle: float = math.radians(15)
-        depth: float = 400e-9
-        steps: int = 40
-        mesh: object = "default"
-        solver: str = "auto"
-        wall_limit: float = 600.0
-
+def fake_scenes(fake_fe_scenes):
     calls = []
 
     def simulate(spec, *, progress=None, keep_u=True):
@@ -57,8 +30,8 @@ def fake_scenes(monkeypatch):
         return types.SimpleNamespace(depth=d[:stop], force=_curve(spec, d[:stop]), status=status,
                                      depth_reached=float(d[stop - 1]))
 
-    mod.SceneSpec, mod.simulate, mod.calls = SceneSpec, simulate, calls
-    monkeypatch.setitem(sys.modules, "afmcell.fe.scenes", mod)
+    mod = fake_fe_scenes(simulate)
+    mod.calls = calls
     return mod
 
 

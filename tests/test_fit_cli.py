@@ -162,6 +162,9 @@ def test_docs_json_example_matches_the_contract():
     from afmcell.fitting.pipeline import fit_file
     live = next(fit_file(MQ)).to_dict()
     assert set(doc) == set(live)
+    assert set(doc["input"]) == set(live["input"])
+    # the raw sample file's deflection column is in V (typed metadata, not extra)
+    assert live["input"]["deflection_signal_unit"] == doc["input"]["deflection_signal_unit"] == "V"
     assert set(doc["parameters"]) == set(live["parameters"])
     for name, p in live["parameters"].items():
         assert set(p) == set(doc["parameters"][name])

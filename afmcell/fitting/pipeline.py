@@ -254,7 +254,8 @@ def fit_curve(curve: Curve, settings: FitSettings | None = None) -> FitResult:
                "model_contact": _model_contact.summary(mc, mc_reason, x_c),
                "sampling_step": seg.step, "n_approach": int(len(x)),
                "segmentation_notes": list(seg.notes), **prep.quality}
-    inp = {"path": md.source_path, "sha256": md.sha256, "index": md.index, "format": md.format}
+    inp = {"path": md.source_path, "sha256": md.sha256, "index": md.index, "format": md.format,
+           "deflection_signal_unit": md.deflection_signal_unit}
     return FitResult(input=inp, versions=versions(), settings=st.to_dict(), stages=stages,
                      parameters=params, correlations=correlations, models=models,
                      curves=curves, preprocessing=tuple(prep.log), quality=quality,

@@ -3,7 +3,7 @@
 Schema (``SCHEMA_VERSION``), all values SI with their unit beside them:
 
 ``{"schema": "afmcell.fit", "schema_version": 1,
-   "input": {"path", "sha256", "index", "format"},
+   "input": {"path", "sha256", "index", "format", "deflection_signal_unit"},
    "versions": {"afmcell", "python", "numpy", "scipy", "lmfit", "numba"},
    "settings": {...}, "seed": int|null, "preprocessing": [{"step", "options", ...}],
    "stages": [{"name": "I"|"II"|"III", "present", "start", "end", "start_stderr",

@@ -165,8 +165,9 @@ def _convert(fd, i, path, ov, sha, recipe, notes) -> Curve:
     time = _column(fd, "time", path) if "time" in cols else None
     if seg is not None and not np.any(seg == 1):
         extra["segment_source"] = "none"  # e.g. Asylum .ibw: every point in segment 0
-    if "NT-MDT" in recipe.maker:
-        extra["deflection_signal_unit"] = "A"
+    # NT-MDT exports the deflection as a current (sensitivity in m/A); the other formats'
+    # sensitivity converts volts (JPK vDeflection, Asylum InvOLS); none known: force given
+    signal = "A" if "NT-MDT" in recipe.maker else ("V" if s is not None else "m")
     for key in ("position x", "position y", "grid index x", "grid index y", "setpoint",
                 "duration", "date", "time"):
         if key in meta and meta[key] is not None:
@@ -176,6 +177,6 @@ def _convert(fd, i, path, ov, sha, recipe, notes) -> Curve:
                        medium=ov.get("medium"), ionic_strength=ov.get("ionic_strength"),
                        debye_length=ov.get("debye_length"), source_path=str(path),
                        sha256=sha, index=int(i), format=recipe.maker + " " + recipe.descr,
-                       extra=extra)
+                       extra=extra, deflection_signal_unit=signal)
     curve = build_curve(force=force, height=height, segment=seg, time=time, metadata=md)
     return check_curve(curve, f"{path} (curve {i})")

@@ -8,7 +8,9 @@ files, see tests/test_real_curves.py):
   while the tip approaches the sample (larger = farther away).
 - ``deflection`` [m]: cantilever deflection, positive when the cantilever bends away from the
   sample (repulsive force). ``deflection = sensitivity * deflection_signal`` (signal in V, or
-  in A for NT-MDT current exports, with the sensitivity in m/V or m/A), and
+  in A for NT-MDT current exports, with the sensitivity in m/V or m/A:
+  ``metadata.deflection_signal_unit`` is "V" or "A"; "m" when the file gave the deflection or
+  the force itself and no signal is known), and
   ``force = spring_constant * deflection`` [N], positive = repulsive.
 - ``tip_position`` [m] = ``height + deflection``: a repulsive force bends the lever up, so the
   tip lags behind the base and moves *less* than the piezo once in contact (on a hard
@@ -31,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 APPROACH, RETRACT = 0, 1
+SIGNAL_UNITS = ("m", "V", "A")
 
 
 @dataclass(frozen=True)
@@ -47,6 +50,20 @@ class CurveMetadata:
     index: int = 0                         # curve index within a map file
     format: str | None = None              # reader id
     extra: dict = field(default_factory=dict)
+    # the deflection signal's unit, what ``sensitivity`` is per: "V" (m/V), "A" (m/A, NT-MDT
+    # current), "m" when the file gives the deflection (or the force) and no signal is known
+    deflection_signal_unit: str = "m"
+
+    def __post_init__(self):
+        if self.deflection_signal_unit not in SIGNAL_UNITS:
+            from ..errors import ParameterError
+            raise ParameterError(f"deflection_signal_unit must be one of {SIGNAL_UNITS}, got "
+                                 f"{self.deflection_signal_unit!r}")
+
+    @property
+    def sensitivity_unit(self) -> str:
+        """Unit of ``sensitivity``: m/A for a current signal, else m/V."""
+        return "m/A" if self.deflection_signal_unit == "A" else "m/V"
 
     def with_(self, **changes) -> "CurveMetadata":
         """A copy with the given fields replaced (``None`` values are ignored)."""
@@ -57,7 +74,8 @@ class CurveMetadata:
                 "tip_radius": self.tip_radius, "half_angle": self.half_angle,
                 "medium": self.medium, "ionic_strength": self.ionic_strength,
                 "debye_length": self.debye_length, "source_path": self.source_path,
-                "sha256": self.sha256, "index": self.index, "format": self.format}
+                "sha256": self.sha256, "index": self.index, "format": self.format,
+                "deflection_signal_unit": self.deflection_signal_unit}
 
 
 @dataclass(frozen=True)

@@ -196,6 +196,8 @@ def _metadata(meta_lines, ov, path: Path, sha: str, fmt: str) -> CurveMetadata:
         k, v = table.parse_meta_value(key, value, path=str(path))
         if k in table.META_KEYS:
             fields[table.META_KEYS[k][1]] = v
+            if k == "sensitivity":   # a deflection column in V or A overrides this
+                fields["deflection_signal_unit"] = table.sensitivity_signal_unit(value)
         else:
             extra[k] = v
     overridden = {k: v for k, v in ov.items() if k in fields and fields[k] != v
@@ -244,8 +246,7 @@ def _curve_from_columns(p: Path, cols: dict, md: CurveMetadata) -> Curve:
                 raise MetadataError("sensitivity (deflection is given in " + unit + ")",
                                     "--sensitivity", path=str(p))
             deflection = values * factor * md.sensitivity
-            md = md.with_(extra={**md.extra, "deflection_signal_unit":
-                                 "A" if dim == parse_unit("A")[1] else "V"})
+            md = md.with_(deflection_signal_unit="A" if dim == parse_unit("A")[1] else "V")
     tip = get("tip_position")
     if tip is None and "separation" in cols:
         tip = get("separation")

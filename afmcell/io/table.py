@@ -110,6 +110,15 @@ def parse_sensitivity(text, *, where: str = "sensitivity") -> float:
                              "(e.g. 60nm/V, or 61nm/nA for a current signal)") from None
 
 
+def sensitivity_signal_unit(text) -> str:
+    """The signal a sensitivity text converts: "A" for a current (61nm/nA), else "V"."""
+    try:
+        parse_quantity(str(text).strip(), "m/A", name="sensitivity")
+        return "A"
+    except UnitError:
+        return "V"
+
+
 def _delimiter(line: str) -> str | None:
     for d in ("\t", ";", ","):
         if d in line:

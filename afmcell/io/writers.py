@@ -24,6 +24,8 @@ def _header_lines(curve: Curve, *, raw: bool, note: str | None) -> list[str]:
                   for t in note.splitlines() if t.strip()]
     for key, unit, factor in _META_OUT:
         value = getattr(md, key)
+        if key == "sensitivity" and md.deflection_signal_unit == "A":
+            unit, factor = "nm/nA", 1.0          # a current signal (NT-MDT): m/A
         if value is not None:
             lines.append(f"# {key}: {value * factor:.10g} {unit}")
     if md.medium:
@@ -37,8 +39,10 @@ def write_curve_csv(path, curve: Curve, *, raw: bool = False, note: str | None =
 
     ``raw=False``: ``height [nm], tip position [nm], force [nN], segment[, time [s]]``.
     ``raw=True``: as an instrument records it, ``height [nm], deflection [V], segment[, time]``
-    with the spring constant and sensitivity in the header (both required), so that reading
-    it back runs the whole conversion deflection [V] -> [m] -> force [N] and tip position.
+    (``deflection [nA]`` and the sensitivity in nm/nA when ``metadata.deflection_signal_unit``
+    is "A") with the spring constant and sensitivity in the header (both required), so that
+    reading it back runs the whole conversion deflection [V] -> [m] -> force [N] and tip
+    position.
     ``note``: free comment lines (no colon-keyed metadata is made of them).
     """
     path = Path(path)
@@ -54,8 +58,12 @@ def write_curve_csv(path, curve: Curve, *, raw: bool = False, note: str | None =
             raise MetadataError("sensitivity (for a raw file)", "--sensitivity")
         defl = curve.deflection if curve.deflection is not None else \
             curve.force / md.spring_constant
-        cols.append(defl / md.sensitivity)
-        names.append("deflection [V]")
+        if md.deflection_signal_unit == "A":     # the signal as recorded: a current
+            cols.append(defl / md.sensitivity * 1e9)
+            names.append("deflection [nA]")
+        else:
+            cols.append(defl / md.sensitivity)
+            names.append("deflection [V]")
     else:
         cols += [curve.tip_position * 1e9, curve.force * 1e9]
         names += ["tip position [nm]", "force [nN]"]

@@ -2,7 +2,8 @@
 
 Writes the force-depth curve (CSV with units; depth from first contact with the capsule
 surface after turgor) and a JSON record (parameters, mesh, dofs, increments, Newton
-iterations, wall time of the solve and, apart, numba's JIT time, status). The tip angle is the cone's HALF-angle.
+iterations, wall time of the solve and, apart, numba's JIT time, status). The tip angle is
+the cone's HALF-angle.
 """
 
 from __future__ import annotations

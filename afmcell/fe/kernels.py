@@ -9,10 +9,15 @@ Sections:
   1. capsule gel material (charged polyelectrolyte gel, theory.md §2.4, fe_notes.md)
   2. element kernels, assembly and contact (the FE model)
   3. follower pressure (turgor on the envelope's inner face; H4b)
+  4. JIT accounting (plain Python: how long numba spent compiling or loading from its cache)
 """
 
 from __future__ import annotations
 
+import contextlib
+import time
+
+import numba.core.event as _nev
 import numpy as np
 from numba import njit
 
@@ -369,57 +374,14 @@ def gel_bench_noop(F, out):
 #       W = mu/2 (I1 - 3 - 2 ln J) + lambda/2 (ln J)^2; same small-strain E, nu as Hooke.
 #   MAT_GEL = 1: the capsule gel of Section 1 (gel_axi, H3), props = its prm + (W_ref,) so that
 #       the energy is zero in the free-swollen state (keeps the line search's energy small).
-#   MAT_GEL_REF = 2: charged gel of theory.md §2.4 in the free-swollen reference (an
-#       implementation independent of Section 1, used to cross-check it),
-#       props = (kT/v_w, N v_w, chi, |z0| C0 v_w, c0 v_w, lambda0).
+#   (Section 1 is checked against the independent numpy twin afmcell/physics/gel_numpy.py.)
 # Both have the form tau = mu_n (b - I) + J f'(J) I, whose spatial (Kirchhoff) tangent is
 #   c = (J f' + J^2 f'') I(x)I + (mu_n - J f') (d_ik d_jl + d_il d_jk),
-# so one code path builds the 4x4 Voigt matrix (rr, zz, tt, rz; engineering shear).
+# so the 4x4 Voigt matrix (rr, zz, tt, rz; engineering shear) has one form (gel_axi builds its own).
 MAT_NEOHOOKE = 0
 MAT_GEL = 1
-MAT_GEL_REF = 2
 
 TWO_PI = 2.0 * np.pi
-
-
-@njit(**JIT)
-def _log1m_plus(x):
-    """``log(1 - x) + x`` for 0 <= x < 1 without cancellation."""
-    if x < 0.05:
-        s = 0.0
-        p = x * x
-        for k in range(2, 40):
-            s -= p / k
-            p *= x
-        return s
-    return np.log1p(-x) + x
-
-
-@njit(**JIT)
-def _gel_f(J, chi, a, c):
-    """Normalised volumetric free energy f(J) of the gel (dry reference), f' = -Pi v_w / kT."""
-    x = 1.0 / J
-    jw = J - 1.0
-    # (J - 1) ln(1 - 1/J) - chi / J
-    fpol = jw * np.log1p(-x) - chi * x
-    if c > 0.0:
-        s = np.sqrt(a * a + 4.0 * c * c * jw * jw)
-        fion = -(a * a / (s + 2.0 * c * jw) - a * np.arcsinh(a / (2.0 * c * jw)))
-    else:
-        fion = -a * np.log(jw)
-    return fpol + fion
-
-
-@njit(**JIT)
-def _gel_f12(J, chi, a, c):
-    """(J f'(J), J^2 f''(J)) of the normalised gel energy (dry reference)."""
-    x = 1.0 / J
-    jw = J - 1.0
-    t = a / jw
-    st = np.sqrt(t * t + 4.0 * c * c)
-    f1 = _log1m_plus(x) + chi * x * x - t * t / (st + 2.0 * c)
-    f2 = x * x / jw - 2.0 * chi * x * x * x + t * t / (jw * st)
-    return J * f1, J * J * f2
 
 
 @njit(**JIT)
@@ -441,40 +403,18 @@ def _material(code, props, frr, frz, fzr, fzz, ftt, tau, D):
         if st != 0:
             return np.inf, Jp, 1 if st == GEL_INVERTED else 2
         return W - props[6], Jp, 0
-    if code == MAT_NEOHOOKE:
-        lam = props[0]
-        mu = props[1]
-        lnJ = np.log(J)
-        mun = mu
-        jf1 = lam * lnJ
-        jf2 = lam * (1.0 - lnJ)
-        W = 0.5 * mu * (brr + bzz + btt - 3.0 - 2.0 * lnJ) + 0.5 * lam * lnJ * lnJ
-        sc = 1.0
-        b2 = 1.0
-    else:  # MAT_GEL_REF
-        kv = props[0]
-        nv = props[1]
-        chi = props[2]
-        a = props[3]
-        c = props[4]
-        l0 = props[5]
-        l03 = l0 * l0 * l0
-        Jd = l03 * J
-        if not Jd > 1.0 + 1e-12:
-            return np.inf, J, 2
-        sc = kv / l03
-        b2 = l0 * l0
-        mun = nv * sc
-        j1, j2 = _gel_f12(Jd, chi, a, c)
-        jf1 = j1 * sc
-        jf2 = j2 * sc
-        W = sc * (0.5 * nv * (b2 * (brr + bzz + btt - 3.0) - 2.0 * np.log(J))
-                  + _gel_f(Jd, chi, a, c) - _gel_f(l03, chi, a, c))
-    # tau = mu_n (b2 b - I) + J f' I
-    tau[0] = mun * (b2 * brr - 1.0) + jf1
-    tau[1] = mun * (b2 * bzz - 1.0) + jf1
-    tau[2] = mun * (b2 * btt - 1.0) + jf1
-    tau[3] = mun * b2 * brz
+    # MAT_NEOHOOKE
+    lam = props[0]
+    mun = props[1]
+    lnJ = np.log(J)
+    jf1 = lam * lnJ
+    jf2 = lam * (1.0 - lnJ)
+    W = 0.5 * mun * (brr + bzz + btt - 3.0 - 2.0 * lnJ) + 0.5 * lam * lnJ * lnJ
+    # tau = mu_n (b - I) + J f' I
+    tau[0] = mun * (brr - 1.0) + jf1
+    tau[1] = mun * (bzz - 1.0) + jf1
+    tau[2] = mun * (btt - 1.0) + jf1
+    tau[3] = mun * brz
     lam_e = jf1 + jf2
     mu_e = mun - jf1
     for i in range(4):
@@ -1027,3 +967,74 @@ def pressure_kernel(X, u, edges, p, emap, R, data, mode):
 
 
 # (end of section 3)
+
+
+# =====================================================================================
+# Section 4: JIT accounting
+# =====================================================================================
+# numba holds its (re-entrant) global compiler lock while it compiles a new signature or loads
+# one from the on-disk cache, and broadcasts "numba:compiler_lock" around it, "numba:compile"
+# around a real compile only. A call of an already loaded signature takes neither.
+
+
+class _Outermost(_nev.Listener):
+    """numba event listener: time and count of the outermost START..END spans."""
+
+    def __init__(self):
+        self.depth, self.count, self.seconds, self._t = 0, 0, 0.0, 0.0
+
+    def on_start(self, event):
+        if self.depth == 0:
+            self._t = time.perf_counter()
+        self.depth += 1
+
+    def on_end(self, event):
+        self.depth -= 1
+        if self.depth == 0:
+            self.seconds += time.perf_counter() - self._t
+            self.count += 1
+
+
+class JitTime:
+    """What :func:`jit_timer` measured [s]: ``total`` = ``compile`` + ``cache_load``."""
+
+    def __init__(self, lock: _Outermost, comp: _Outermost):
+        self._lock, self._comp = lock, comp
+
+    @property
+    def total(self) -> float:
+        return self._lock.seconds
+
+    @property
+    def compile(self) -> float:
+        return min(self._comp.seconds, self._lock.seconds)
+
+    @property
+    def cache_load(self) -> float:
+        return max(self._lock.seconds - self._comp.seconds, 0.0)
+
+    @property
+    def compiled(self) -> int:
+        """Number of (outermost) signatures compiled, not found in the cache."""
+        return self._comp.count
+
+    def as_dict(self) -> dict:
+        return {"jit": self.total, "jit_compile": self.compile,
+                "jit_cache_load": self.cache_load}
+
+
+@contextlib.contextmanager
+def jit_timer():
+    """``with jit_timer() as t: ...``: JIT time of every numba function first called inside the
+    block (compile, or load from the cache); ``t.total`` is 0 when all were already loaded."""
+    lock, comp = _Outermost(), _Outermost()
+    _nev.register("numba:compiler_lock", lock)
+    _nev.register("numba:compile", comp)
+    try:
+        yield JitTime(lock, comp)
+    finally:
+        _nev.unregister("numba:compile", comp)
+        _nev.unregister("numba:compiler_lock", lock)
+
+
+# (end of section 4)

@@ -149,6 +149,9 @@ def mesh_options(spec: SceneSpec) -> dict:
         opt = dict(MESH_PRESETS[spec.mesh])
     else:
         opt = dict(MESH_PRESETS["default"], h_near=float(spec.mesh))
+    for key in ("h_radial", "n_e"):
+        if key in spec.extra:
+            opt[key] = spec.extra[key]
     a_max = contact_radius(spec.depth, spec.R_t, spec.half_angle)
     # fine zone: the contact radius at full depth plus two tip radii (material is dragged in)
     opt["near"] = 1.2 * a_max + 2.0 * spec.R_t
@@ -162,6 +165,7 @@ def build_mesh(spec: SceneSpec) -> _mesh.Mesh:
         m = _mesh.sphere_mesh(spec.R, spec.t_e, spec.t_c, h_near=o["h_near"],
                               near_arc=o["near"], grading=o["grading"], h_far=o["h_far"],
                               n_e=o["n_e"], radial_grading=o["radial_grading"],
+                              h_radial=o.get("h_radial"),
                               support=spec.support, support_angle=spec.support_angle)
     else:
         total = spec.t_c + spec.t_e

@@ -35,11 +35,18 @@ from . import mesh as _mesh
 #: 5 nm: within 1.5 %), the onset moves by the film thickness.
 DEFAULT_FILM = 4e-9
 
-# mesh presets: element size at the tip [m], growth factors, envelope layers
+# mesh presets: element size at the tip [m], growth factors, envelope layers. ``h_capsule``: the
+# arc size at the tip when a capsule is meshed. Finer capsule meshes stall in Stage II under the
+# tip (6 nm at 90 nm, 4 nm at 105 nm of the CaCl2 cell: the compacted gel cap in front of the
+# apex reaches aspect ratios ~250); 10 / 8 nm go through into Stage III, where the force is
+# converged to 0.2 % (docs/fe_stage3.md). Envelope-only scenes keep ``h_near``.
 MESH_PRESETS = {
-    "coarse": dict(h_near=6e-9, grading=1.3, radial_grading=1.35, n_e=2, h_far=60e-9),
-    "default": dict(h_near=3e-9, grading=1.2, radial_grading=1.25, n_e=2, h_far=40e-9),
-    "fine": dict(h_near=1.5e-9, grading=1.12, radial_grading=1.15, n_e=3, h_far=25e-9),
+    "coarse": dict(h_near=6e-9, grading=1.3, radial_grading=1.35, n_e=2, h_far=60e-9,
+                   h_capsule=10e-9),
+    "default": dict(h_near=3e-9, grading=1.2, radial_grading=1.25, n_e=2, h_far=40e-9,
+                    h_capsule=8e-9),
+    "fine": dict(h_near=1.5e-9, grading=1.12, radial_grading=1.15, n_e=3, h_far=25e-9,
+                 h_capsule=8e-9),
 }
 
 
@@ -74,8 +81,9 @@ class SceneSpec:
     extra: dict = field(default_factory=dict)
     rezone_every: float = 0.0           # m; > 0: rezone (fe/rezone.py) every this much depth and
     #                                     on a stall (step cut below 2 % of the surface element)
-    curvature_tangent: float = 1.0      # scale of the contact's cap-curvature tangent term;
-    #                                     0 = modified Newton, more robust in deep runs
+    curvature_tangent: float = 0.0      # scale of the contact's cap-curvature tangent term;
+    #                                     0 = modified Newton (the residual stays exact), the
+    #                                     robust setting for deep runs; 1 = exact tangent
     film: float | None = None           # m; the tip meets the envelope (or base) through a
     #                                     squeezed capsule film this thick (fe/contact.py);
     #                                     None: min(4 nm, t_c / 10); 0: off
@@ -147,6 +155,8 @@ def mesh_options(spec: SceneSpec) -> dict:
     """Mesh generator options from the preset (or explicit size) and the indentation depth."""
     if isinstance(spec.mesh, str):
         opt = dict(MESH_PRESETS[spec.mesh])
+        if spec.t_c > 0:
+            opt["h_near"] = min(opt["h_capsule"], max(opt["h_near"], 0.25 * spec.t_c))
     else:
         opt = dict(MESH_PRESETS["default"], h_near=float(spec.mesh))
     for key in ("h_radial", "n_e"):

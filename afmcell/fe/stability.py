@@ -23,9 +23,14 @@ from .scenes import SceneSpec, simulate
 MM = AVOGADRO  # 1 mM = 1 mol/m^3 -> AVOGADRO m^-3
 
 # small base scenes (coarse meshes: the matrix is about robustness, not accuracy)
-_FLAT = dict(geometry="flat", t_e=0.0, t_c=100e-9, mesh="coarse", steps=4)
-_SPHERE = dict(geometry="sphere", t_c=100e-9, mesh="coarse", steps=4)
-_SHELL = dict(geometry="sphere", t_c=0.0, mesh="coarse", steps=4, support="equator")
+# (SuperLU, the always-available solver, so that the matrix does not depend on what is installed)
+_FLAT = dict(geometry="flat", t_e=0.0, t_c=100e-9, mesh="coarse", steps=4, solver="scipy")
+_SPHERE = dict(geometry="sphere", t_c=100e-9, mesh="coarse", steps=4, solver="scipy")
+_SHELL = dict(geometry="sphere", t_c=0.0, mesh="coarse", steps=4, support="equator",
+              solver="scipy")
+# the Table 1 cell at the 8 nm mesh that reaches Stage III (docs/fe_stage3.md)
+_CELL8 = dict(geometry="sphere", t_c=100e-9, mesh=8e-9, steps=4, solver="scipy",
+              curvature_tangent=0.0)
 
 
 @dataclass(frozen=True)
@@ -55,6 +60,9 @@ CASES = [
     Case("depth 95 % of t_c (rigid base)", "depth", dict(_FLAT), 95e-9),
     Case("into the envelope (flat, t_e 26 nm)", "depth",
          dict(_FLAT, t_e=26e-9), 110e-9),
+    Case("into the envelope (sphere, 8 nm mesh, t_c + 30 nm)", "depth", dict(_CELL8), 130e-9),
+    Case("E_e = 10 GPa into the envelope (8 nm mesh)", "E_e", dict(_CELL8, E_e=10e9), 110e-9),
+    Case("p = 1 MPa into the envelope (8 nm mesh)", "p", dict(_CELL8, p=1e6), 130e-9),
     # envelope stiffness and turgor (sphere)
     Case("E_e = 1 MPa (p 80 kPa > inflation limit)", "E_e", dict(_SPHERE, E_e=1e6), 50e-9),
     Case("E_e = 1 MPa, p = 20 kPa", "E_e", dict(_SPHERE, E_e=1e6, p=20e3), 50e-9),

@@ -14,14 +14,27 @@ import click
               multiple=True, help="Condition(s) to generate [default: both].")
 @click.option("--points", type=click.IntRange(100, 200000), default=1000, show_default=True,
               help="Approach points per curve (the retract has 30 % of them).")
-def generate(out_dir, n, seed, conditions, points):
+@click.option("--forward", type=click.Choice(["analytic", "fe"]), default="analytic",
+              show_default=True,
+              help="Stages II/III from the analytic stand-in, or from the FE model (one FE run "
+                   "per curve, each cell its own t_c, p, E_e, R; minutes)")
+@click.option("--mesh", default="coarse", show_default=True,
+              help="FE mesh preset with --forward fe (coarse | default | fine)")
+@click.option("--workers", type=click.IntRange(1, 64), default=1, show_default=True,
+              help="FE runs in parallel with --forward fe")
+def generate(out_dir, n, seed, conditions, points, forward, mesh, workers):
     """Write OUT_DIR/<condition>/<condition>_NNN.csv and .truth.json (synthetic, seeded).
 
     Stage I: Eq. (20); Stages II/III: an analytic stand-in (Winkler gel capsule in series with
-    the envelope spring). See sample_curves/README.md.
+    the envelope spring), or with --forward fe the FE model. See sample_curves/README.md.
     """
-    from ..fitting.synth import generate as gen
-    paths = gen(out_dir, n=n, seed=seed, conditions=conditions or ("milliq", "cacl2"),
-                n_approach=points, n_retract=max(10, int(0.3 * points)),
-                progress=lambda p: click.echo(str(p), err=True))
+    kw = dict(n=n, seed=seed, conditions=conditions or ("milliq", "cacl2"),
+              n_approach=points, n_retract=max(10, int(0.3 * points)),
+              progress=lambda p: click.echo(str(p), err=True))
+    if forward == "fe":
+        from ..fitting.synth_fe import generate_fe
+        paths = generate_fe(out_dir, mesh=mesh, workers=workers, **kw)
+    else:
+        from ..fitting.synth import generate as gen
+        paths = gen(out_dir, **kw)
     click.echo(f"{len(paths)} synthetic curves written to {out_dir} (seed {seed})")

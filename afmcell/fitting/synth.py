@@ -83,6 +83,8 @@ def synth_curve(condition: str, index: int, *, seed: int = 0, n_approach: int = 
     f_max = float(rng.uniform(3.5e-9, 4.5e-9))
     x_far = float(rng.uniform(1.2e-6, 1.5e-6))
     cell_R = float(rng.normal(352e-9, 31e-9))
+    cell_R = float(getattr(contact, "cell_radius", cell_R))   # an FE cell has its own R
+    uses_R = hasattr(contact, "cell_radius")
     x_min = indentation_for_force(fwd, f_max)
     # fine separation grid -> height = tip - F/k is monotone in x; sample uniform heights
     xs = np.linspace(x_far, x_min, 20000)
@@ -117,8 +119,9 @@ def synth_curve(condition: str, index: int, *, seed: int = 0, n_approach: int = 
             "R_t": {"value": R_t, "unit": "m"},
             "half_angle": {"value": half_angle, "unit": "rad", "note": "half-angle of the cone"},
             "eps_r": {"value": fwd.eps_r, "unit": ""},
-            "R": {"value": cell_R, "unit": "m", "note": "cell radius (recorded only; the "
-                  "analytic stand-in does not use it)"},
+            "R": {"value": cell_R, "unit": "m",
+                  "note": "cell radius (the FE cell's)" if uses_R else "cell radius (recorded "
+                  "only; the analytic stand-in does not use it)"},
             "spring_constant": {"value": k, "unit": "N/m"},
             "sensitivity": {"value": sens, "unit": "m/V"},
             "noise_rms": {"value": noise, "unit": "N"},
@@ -128,7 +131,7 @@ def synth_curve(condition: str, index: int, *, seed: int = 0, n_approach: int = 
         },
         "contact_model": contact.describe(),
         "double_layer_model": fwd.dl_model,
-        "stand_in": STAND_IN_NOTE,
+        "stand_in": getattr(contact, "stand_in_note", STAND_IN_NOTE),
         "contact_tip_position": {"value": contact_tip, "unit": "m",
                                  "note": "tip position (height + deflection) at true contact"},
         "stages": [dict(name=n, unit="m", **bounds[n]) for n in ("I", "II", "III")],

@@ -1,0 +1,162 @@
+"""Sample curves whose Stages II/III come from the FE model (``afmcell generate --forward fe``).
+
+Each curve gets its own cell: ``t_c`` (the condition's value, 5 % scatter), turgor ``p``
+(80 kPa, 10 %), envelope modulus ``E_e`` (115 MPa, 10 %) and radius ``R`` (352 +- 31 nm, the
+paper's population), Table 1 for everything else, the condition's bath. The FE run
+(:func:`afmcell.fe.scenes.simulate`, sphere scene, the ``coarse`` preset unless told) goes
+to ``t_c + 25 nm``: past the 3.5-4.5 nN at which the sample curves end. Its force-depth path
+(every converged increment) is the contact model of :mod:`afmcell.fitting.synth`; Stage I is
+Eq. (20) on top, as the paper does. The II -> III boundary is the depth where the tip starts
+to bear on the envelope through the capsule film (docs/fe_stage3.md).
+
+The FE runs are independent: :func:`generate_fe` runs them on a local process pool first, then
+writes the curves in order with the same seeded draws, so the files do not depend on the pool.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ConvergenceError, ParameterError
+from ..params import MEDIA, PARAMS
+from . import synth
+
+FE_NOTE = ("Stages II/III: the FE model (afmcell simulate, sphere scene; capsule gel of "
+           "theory.md §2 on the elastic envelope under turgor; the tip meets the envelope "
+           "through a capsule film, docs/fe_stage3.md), no stand-in")
+EXTRA_DEPTH = 25e-9
+
+
+def draw_cell(cond: dict, rng) -> dict:
+    """The per-curve cell parameters, drawn in a fixed order from ``rng``."""
+    return {"t_c": cond["t_c"] * float(rng.normal(1.0, 0.05)),
+            "p": PARAMS["p"].default * float(rng.normal(1.0, 0.10)),
+            "E_e": PARAMS["E_e"].default * float(rng.normal(1.0, 0.10)),
+            "R": float(rng.normal(352e-9, 31e-9))}
+
+
+def _spec(cond: dict, cell: dict, R_t: float, half_angle: float, mesh, solver: str):
+    from ..fe.scenes import SceneSpec
+    depth = cell["t_c"] + EXTRA_DEPTH
+    return SceneSpec(geometry="sphere", t_c=cell["t_c"], R=cell["R"], p=cell["p"],
+                     E_e=cell["E_e"], c0=MEDIA[cond["medium"]].c0, R_t=R_t,
+                     half_angle=half_angle, depth=depth, steps=int(math.ceil(depth / 5e-9)),
+                     mesh=mesh, solver=solver, wall_limit=3600.0)
+
+
+def run_fe(spec) -> dict:
+    """One FE run (module level: it pickles); raises ConvergenceError if it stops short."""
+    from ..fe.scenes import simulate
+    res = simulate(spec, keep_u=False)
+    if not res.converged:
+        raise ConvergenceError(f"FE sample curve: {res.status} (depth reached "
+                               f"{res.depth_reached * 1e9:.4g} nm)", reason=res.status)
+    p = res.path
+    return {"depth": np.asarray(p["depth"], dtype=float),
+            "force": np.asarray(p["force"], dtype=float),
+            "film_force": np.asarray(p["film_force"], dtype=float),
+            "spec": spec.as_dict(), "mesh": res.mesh, "increments": res.increments,
+            "newton_iterations": res.newton_iterations, "wall_time": res.wall_time,
+            "status": res.status}
+
+
+@dataclass
+class FECurveContact:
+    """A finished FE run as the contact model of :mod:`afmcell.fitting.synth`."""
+
+    run: dict
+    cell: dict
+    medium: str
+    stand_in_note: str = FE_NOTE
+    _slope: float = field(default=0.0, init=False)
+
+    def __post_init__(self):
+        d, f = self.run["depth"], self.run["force"]
+        if d.size < 4 or np.any(np.diff(d) <= 0):
+            raise ParameterError("an FE path needs increasing depths")
+        m = d >= d[-1] - 10e-9
+        self._slope = float(np.polyfit(d[m], f[m], 1)[0])
+
+    @property
+    def cell_radius(self) -> float:
+        return self.cell["R"]
+
+    def force(self, indentation) -> np.ndarray:
+        d = np.asarray(indentation, dtype=float)
+        D = np.concatenate([[0.0], self.run["depth"]])
+        F = np.concatenate([[0.0], self.run["force"]])
+        out = np.interp(np.clip(d, 0.0, None), D, F)
+        beyond = d > D[-1]
+        if np.any(beyond):        # past the run: its last 10 nm continued linearly
+            out = np.where(beyond, F[-1] + self._slope * (d - D[-1]), out)
+        return np.where(d > 0, out, 0.0)
+
+    def stage3_onset(self) -> float | None:
+        on = np.nonzero(self.run["film_force"] > 0)[0]
+        return float(self.run["depth"][on[0]]) if on.size else None
+
+    def describe(self) -> dict:
+        spec = self.run["spec"]
+        keys = ("t_c", "t_e", "R", "E_e", "nu", "p", "N", "chi", "z0", "C0", "c0", "R_t",
+                "half_angle", "film_thickness", "mesh", "solver", "curvature_tangent")
+        d = {k: spec[k] for k in keys if k in spec}
+        d.update(model="fe", medium=self.medium, generator="afmcell.fitting.synth_fe",
+                 equation="axisymmetric FE (afmcell.fe), docs/fe_model.md, docs/fe_stage3.md",
+                 stage3_onset=self.stage3_onset(), stage3_slope_end=self._slope,
+                 fe_increments=self.run["increments"],
+                 fe_newton_iterations=self.run["newton_iterations"],
+                 fe_mesh={k: v for k, v in self.run["mesh"].items()
+                          if isinstance(v, (int, float, str))})
+        return d
+
+
+def _cells(conditions, n, seed):
+    out = []
+    for cname in conditions:
+        cond = synth.CONDITIONS[cname]
+        for i in range(n):
+            rng = np.random.default_rng([seed, cond["index"], i])
+            out.append((cname, i, draw_cell(cond, rng)))
+    return out
+
+
+def generate_fe(out_dir, *, n: int = 20, seed: int = 0, conditions=("milliq", "cacl2"),
+                mesh="coarse", solver: str = "scipy", workers: int = 1, progress=None,
+                **kw) -> list[Path]:
+    """Like :func:`afmcell.fitting.synth.generate`, Stages II/III from the FE model."""
+    R_t, half_angle = 20e-9, math.radians(15.0)
+    cells = _cells(conditions, n, seed)
+    specs = [_spec(synth.CONDITIONS[c], cell, R_t, half_angle, mesh, solver)
+             for c, _, cell in cells]
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            runs = list(pool.map(run_fe, specs))
+    else:
+        runs = [run_fe(s) for s in specs]
+    by_key = {(c, i): (cell, run) for (c, i, cell), run in zip(cells, runs)}
+
+    def factory(cond, rng, R_t_, half_angle_):
+        cell = draw_cell(cond, rng)               # the same draws, in the same order
+        cname = next(k for k, v in synth.CONDITIONS.items() if v is cond)
+        cell0, run = by_key[(cname, factory.index)]
+        assert cell == cell0
+        return FECurveContact(run, cell, cond["medium"])
+
+    out = []
+    for cname in conditions:
+        folder = Path(out_dir) / cname
+        folder.mkdir(parents=True, exist_ok=True)
+        for i in range(n):
+            factory.index = i
+            curve, truth, _ = synth.synth_curve(cname, i, seed=seed, contact_factory=factory,
+                                                **kw)
+            p = synth.write_synth(curve, truth, folder / f"{cname}_{i:03d}.csv")
+            out.append(p)
+            if progress:
+                progress(p)
+    return out

@@ -1,0 +1,63 @@
+"""Sample curves from the FE model (afmcell.fitting.synth_fe, `afmcell generate --forward fe`)."""
+import json
+
+import numpy as np
+import pytest
+
+from afmcell.fitting import synth, synth_fe
+
+
+def _fake_run(t_c=150e-9, k=0.35, d3=146e-9):
+    d = np.linspace(1e-9, t_c + 25e-9, 200)
+    f = np.where(d < d3, 1e-12 * (d / 1e-8) ** 1.5, 1e-12 * (d3 / 1e-8) ** 1.5 + k * (d - d3))
+    return {"depth": d, "force": f, "film_force": np.where(d >= d3, f, 0.0),
+            "spec": {"t_c": t_c, "R": 3.3e-7, "p": 8e4, "E_e": 1.15e8, "film_thickness": 4e-9,
+                     "mesh": "coarse"}, "mesh": {"elements": 10}, "increments": 200,
+            "newton_iterations": 900, "wall_time": 1.0, "status": "ok"}
+
+
+def test_fe_contact_interpolates_the_path_and_continues_it_linearly():
+    run = _fake_run()
+    c = synth_fe.FECurveContact(run, {"R": 3.3e-7}, "cacl2")
+    d = np.array([-1e-9, 0.0, 50e-9, 160e-9])
+    np.testing.assert_allclose(c.force(d), [0, 0, *np.interp(d[2:], run["depth"], run["force"])])
+    # beyond the run: the last 10 nm's slope (0.35 N/m here)
+    f1, f2 = c.force(np.array([200e-9, 210e-9]))
+    assert (f2 - f1) / 10e-9 == pytest.approx(0.35, rel=1e-6)
+    assert c.stage3_onset() == pytest.approx(run["depth"][run["depth"] >= 146e-9][0])
+    assert c.cell_radius == 3.3e-7
+    desc = c.describe()
+    assert desc["model"] == "fe" and desc["t_c"] == 150e-9 and desc["stage3_slope_end"] > 0
+
+
+def test_cells_are_drawn_reproducibly_and_recorded(tmp_path, monkeypatch):
+    """The FE runs are replaced by a fake (the draws, the files and the sidecars are real)."""
+    seen = []
+
+    def fake_run_fe(spec):
+        seen.append(spec)
+        return _fake_run(t_c=spec.t_c, d3=spec.t_c - 4e-9)
+
+    monkeypatch.setattr(synth_fe, "run_fe", fake_run_fe)
+    paths = synth_fe.generate_fe(tmp_path, n=2, conditions=("cacl2",), n_approach=300,
+                                 n_retract=100)
+    assert len(paths) == 2 and len(seen) == 2
+    t = json.loads(paths[0].with_name(paths[0].stem + ".truth.json").read_text())
+    cell = synth_fe.draw_cell(synth.CONDITIONS["cacl2"],
+                              np.random.default_rng([0, synth.CONDITIONS["cacl2"]["index"], 0]))
+    assert t["contact_model"]["t_c"] == pytest.approx(cell["t_c"])
+    assert seen[0].p == pytest.approx(cell["p"]) and seen[0].E_e == pytest.approx(cell["E_e"])
+    assert t["parameters"]["R"]["value"] == pytest.approx(cell["R"])
+    assert "FE model" in t["stand_in"]
+    assert t["stages"][2]["present"] and t["stages"][2]["start"] == pytest.approx(
+        -t["contact_model"]["stage3_onset"])
+
+
+@pytest.mark.slow
+def test_one_real_fe_sample_curve(tmp_path):
+    paths = synth_fe.generate_fe(tmp_path, n=1, conditions=("cacl2",))
+    t = json.loads(paths[0].with_name(paths[0].stem + ".truth.json").read_text())
+    cm = t["contact_model"]
+    assert cm["model"] == "fe"
+    assert cm["t_c"] - 6e-9 < cm["stage3_onset"] < cm["t_c"]
+    assert 0.1 < cm["stage3_slope_end"] < 0.5

@@ -157,3 +157,44 @@ def test_solve_helper_on_a_small_matrix():
     assert np.allclose(linsolve.solve(A, b, "scipy"), np.linalg.solve(A.toarray(), b),
                        rtol=1e-13, atol=0)
     assert not math.isnan(linsolve.solve(A, b)[0])
+
+
+def test_solver_table_machinery_on_a_small_mesh():
+    """bench_fe.solver_table: every solver solves the same real tangent (timings not tested)."""
+    from afmcell.fe.bench_fe import solver_table, solver_table_markdown
+    rows = solver_table(cases=("cacl2",), meshes=(12e-9,), reps=1)
+    names = [r["solver"] for r in rows]
+    assert names[:2] == ["scipy-each", "scipy"] and ("pardiso" in names) == HAVE_PARDISO
+    assert all(r["diff"] <= 1e-10 and r["factor"] > 0 and r["speedup"] > 0 for r in rows)
+    assert rows[1]["speedup"] == 1.0 and rows[0]["dofs"] == rows[-1]["dofs"] > 1000
+    assert "| scipy-each |" in solver_table_markdown(rows)
+
+
+def test_bench_cli_rejects_an_unknown_solver():
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-m", "afmcell", "bench", "fe", "--solver", "umfpack",
+                          "--no-jit"], capture_output=True, text=True)
+    assert out.returncode == 2 and "unknown linear solver" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+@needs_pardiso
+def test_pardiso_survives_a_change_of_thread_count():
+    """MKL crashed (segfault) when the thread count changed between analysis and
+    factorisation of the 5k-dof CaCl2 tangent: the handle re-analyses instead."""
+    from afmcell.fe.bench_fe import _tangent, case_spec
+    A, b = _tangent(case_spec("cacl2", mesh="coarse"))
+    A2 = A.copy()
+    A2.data *= 1.5
+    n0 = linsolve.pardiso_threads()
+    try:
+        for first, then in ((2, 1), (1, 2)):
+            linsolve.pardiso_threads(first)
+            fac = linsolve.get_solver("pardiso")
+            fac(A)(b)
+            linsolve.pardiso_threads(then)
+            assert _rel(fac(A2)(b), _ref(A2, b)) <= 1e-10
+            assert fac.stats["analyses"] == 2
+    finally:
+        linsolve.pardiso_threads(n0)

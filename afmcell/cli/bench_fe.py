@@ -36,10 +36,32 @@ def _sizes(text: str):
 @click.option("--plot", type=click.Path(dir_okay=False), default=None,
               help="PNG of error against wall time")
 @click.option("--no-jit", is_flag=True, help="skip the cold/warm JIT measurement")
+@click.option("--solver", "solvers", default="auto", show_default=True,
+              help="linear solvers, comma-separated: auto, scipy, pardiso (one ladder each)")
+@click.option("--solver-table", is_flag=True,
+              help="only time the linear solvers on the real tangents (coarse/default/fine)")
 def bench_fe(cases, sizes, steps, max_steps, wall_limit, cpu_limit, output, as_json, plot,
-             no_jit):
+             no_jit, solvers, solver_table):
     """FE error against run time for the Milli-Q and CaCl2 cells (issue 4)."""
     from ..fe.bench_fe import run_bench_fe, table_markdown
+    from ..fe.linsolve import resolve
+    solvers = tuple(t.strip() for t in solvers.split(",") if t.strip())
+    for name in solvers:
+        resolve(name)                    # an unknown / missing solver is a usage error
+    if solver_table:
+        from ..fe.bench_fe import solver_table as _table, solver_table_markdown
+        rows = _table(cases=tuple(cases.split(",")),
+                      solvers=None if solvers == ("auto",) else ["scipy-each", *solvers],
+                      progress=lambda r: click.echo(
+                          f"{r['case']} {r['mesh']} {r['solver']}: {r['factor']:.3g} s", err=True))
+        if output:
+            with open(output, "w") as fh:
+                json.dump(rows, fh, indent=2)
+        if as_json:
+            echo_json(rows)
+        else:
+            click.echo(solver_table_markdown(rows))
+        return
 
     def progress(row):
         click.echo(f"{row['case']:7s} h={row['h_near_nm']:.3g} nm steps={row['steps']}: "
@@ -49,7 +71,8 @@ def bench_fe(cases, sizes, steps, max_steps, wall_limit, cpu_limit, output, as_j
                        steps=tuple(int(s) for s in steps.split(",")), wall_limit=wall_limit,
                        max_steps=tuple(None if t.strip() == "auto" else _sizes(t)[0]
                                        for t in max_steps.split(",")),
-                       progress=progress, measure_jit=not no_jit, cpu_limit=cpu_limit)
+                       progress=progress, measure_jit=not no_jit, cpu_limit=cpu_limit,
+                       solvers=solvers)
     clean = json.loads(json.dumps(res, default=float).replace("Infinity", "null")
                        .replace("NaN", "null"))
     if output:

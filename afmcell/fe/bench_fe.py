@@ -76,22 +76,94 @@ def richardson(sizes, values):
     return ref, orders
 
 
-def _bare_factorisation_time(spec: SceneSpec, reps: int = 3) -> float:
-    """Time [s] of one factorisation of the scene's (turgor-free) tangent at u = 0."""
+def _tangent(spec: SceneSpec):
+    """The scene's constrained (turgor-free) tangent at u = 0 and its residual."""
     from .indent import Problem
-    from .linsolve import get_solver
-    m = build_mesh(spec)
     from .scenes import build_materials, build_tip
+    m = build_mesh(spec)
     pb = Problem(m, build_materials(spec), build_tip(spec))
     ev = pb.evaluate(np.zeros(pb.asm.ndof), 2)
     pb.cons.apply(ev.R, ev.data)
-    A = pb.asm.matrix(ev.data)
+    return pb.asm.matrix(ev.data), ev.R
+
+
+def _bare_factorisation_time(spec: SceneSpec, reps: int = 3) -> float:
+    """Time [s] of one (numeric: the analysis is reused) factorisation of :func:`_tangent`."""
+    from .linsolve import get_solver
+    A, _ = _tangent(spec)
     fac = get_solver(spec.solver)
     fac(A)
     t0 = time.perf_counter()
     for _ in range(reps):
         fac(A)
     return (time.perf_counter() - t0) / reps
+
+
+def _superlu_each_call(A):
+    """SuperLU with its MMD ordering computed on every call (afmcell before the reuse)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+    return spla.splu(sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A",
+                     options={"SymmetricMode": True}).solve
+
+
+def solver_table(*, cases=("cacl2", "milliq"), meshes=("coarse", "default", "fine"),
+                 solvers=None, reps: int = 5, progress=None) -> list[dict]:
+    """Factorise + solve the real FE tangent of each case and mesh preset with each solver.
+
+    Rows: dofs, nnz, ``first`` (ordering / symbolic analysis + factorisation + solve, the cost
+    of a run's first iteration), ``factor`` and ``solve`` (best of ``reps`` calls on the same
+    pattern: the per-iteration cost), and ``speedup`` (scipy's factor + solve over this
+    one's). ``scipy-each`` is SuperLU with the ordering redone on every call (the solver
+    before the reuse). Best-of-``reps`` wall times: robust to a loaded machine.
+    """
+    from .linsolve import available, get_solver
+    solvers = solvers or ["scipy-each", *[s for s in ("scipy", "pardiso")
+                                          if s in available()]]
+    rows = []
+    for case in cases:
+        for mesh in meshes:
+            spec = case_spec(case, mesh=mesh)
+            A, b = _tangent(spec)
+            x_ref = None
+            per = {}
+            for name in solvers:
+                fac = _superlu_each_call if name == "scipy-each" else get_solver(name)
+                t0 = time.perf_counter()
+                x = fac(A)(b)
+                first = time.perf_counter() - t0
+                tf, ts = [], []
+                for _ in range(reps):
+                    t0 = time.perf_counter()
+                    sol = fac(A)
+                    t1 = time.perf_counter()
+                    x = sol(b)
+                    tf.append(t1 - t0)
+                    ts.append(time.perf_counter() - t1)
+                x_ref = x if x_ref is None else x_ref
+                per[name] = min(tf) + min(ts)
+                rows.append({"case": case, "mesh": mesh, "dofs": int(A.shape[0]),
+                             "nnz": int(A.nnz), "solver": name, "first": first,
+                             "factor": min(tf), "solve": min(ts),
+                             "diff": float(np.linalg.norm(x - x_ref) / np.linalg.norm(x_ref)),
+                             "fill": getattr(fac, "last_fill", None)})
+                if progress:
+                    progress(rows[-1])
+            base = per.get("scipy", per.get("scipy-each"))
+            for r in rows[-len(solvers):]:
+                r["speedup"] = base / per[r["solver"]]
+    return rows
+
+
+SOLVER_COLUMNS = ("case", "mesh", "dofs", "nnz", "solver", "first", "factor", "solve",
+                  "speedup", "diff")
+
+
+def solver_table_markdown(rows) -> str:
+    head = "| " + " | ".join(SOLVER_COLUMNS) + " |\n|" + "---|" * len(SOLVER_COLUMNS) + "\n"
+    return head + "\n".join("| " + " | ".join(
+        f"{r[c]:.3g}" if isinstance(r[c], float) else str(r[c]) for c in SOLVER_COLUMNS) + " |"
+        for r in rows) + "\n"
 
 
 def _at_depths(res, depths):
@@ -133,14 +205,16 @@ def jit_times(timeout: float = 600.0) -> dict:
 def run_bench_fe(*, cases=("milliq", "cacl2"), sizes=DEFAULT_SIZES, steps=(20, 40),
                  fractions=DEPTH_FRACTIONS, wall_limit: float = 900.0, progress=None,
                  measure_jit: bool = True, max_steps=(None,),
-                 cpu_limit: float | None = None) -> dict:
+                 cpu_limit: float | None = None, solvers=("auto",)) -> dict:
     """Run the ladder; return ``{'rows': [...], 'reference': {...}, 'jit': {...}}``.
 
-    Rows for each case: one per (mesh size, output steps, largest solver increment
-    ``max_steps``; None = the driver's default of 4 surface elements), errors against the
-    Richardson reference built from the runs at the largest step count and the first
-    ``max_steps`` entry.
+    Rows for each case: one per (linear solver, mesh size, output steps, largest solver
+    increment ``max_steps``; None = the driver's default of 4 surface elements), errors
+    against the Richardson reference built from the runs with the first solver, the largest
+    step count and the first ``max_steps`` entry.
     """
+    from .linsolve import resolve
+    solvers = tuple(dict.fromkeys(resolve(s) for s in solvers))
     # compile once outside the timings
     simulate(SceneSpec(geometry="flat", t_e=0.0, t_c=100e-9, depth=4e-9, steps=1, mesh=8e-9))
     rows, refs = [], {}
@@ -148,16 +222,18 @@ def run_bench_fe(*, cases=("milliq", "cacl2"), sizes=DEFAULT_SIZES, steps=(20, 4
         base = case_spec(case, mesh=sizes[0])
         depths = base.depth * np.asarray(fractions)
         per = {}
-        for n_steps, h, ms in ((a, b, c) for c in max_steps for a in steps for b in sizes):
+        for solver, n_steps, h, ms in ((z, a, b, c) for z in solvers for c in max_steps
+                                       for a in steps for b in sizes):
             # output depths must contain the benchmark depths (multiples of 1/10)
             spec = case_spec(case, mesh=h, steps=int(np.lcm(int(n_steps), 10)),
-                             wall_limit=wall_limit, max_step=ms, cpu_limit=cpu_limit)
+                             wall_limit=wall_limit, max_step=ms, cpu_limit=cpu_limit,
+                             solver=solver)
             res = simulate(spec, keep_u=False)
             f = _at_depths(res, depths)
             t_fac = _bare_factorisation_time(spec)
             tim = res.timings
             iters = max(res.newton_iterations, 1)
-            row = {"case": case, "h_near_nm": h * 1e9, "steps": spec.steps,
+            row = {"case": case, "solver": solver, "h_near_nm": h * 1e9, "steps": spec.steps,
                    "max_step_nm": ms * 1e9 if ms else "auto",
                    "elements": res.mesh["elements"], "dofs": res.mesh["dofs"],
                    "increments": res.increments, "newton_iterations": res.newton_iterations,
@@ -170,13 +246,14 @@ def run_bench_fe(*, cases=("milliq", "cacl2"), sizes=DEFAULT_SIZES, steps=(20, 4
                    "overhead": tim.get("overhead", math.nan),
                    "newton_per_factorisation": (res.wall_time / iters) / t_fac,
                    "forces_nN": [float(x) * 1e9 for x in f],
-                   "label": f"{h * 1e9:g} nm/{spec.steps}" + (f"/{ms * 1e9:g}" if ms else "")}
-            per[(h, spec.steps, ms)] = f
+                   "label": f"{h * 1e9:g} nm/{spec.steps}" + (f"/{ms * 1e9:g}" if ms else "")
+                   + (f" {solver}" if len(solvers) > 1 else "")}
+            per[(solver, h, spec.steps, ms)] = f
             rows.append(row)
             if progress:
                 progress(row)
         n_ref = max(int(np.lcm(int(s), 10)) for s in steps)
-        F = np.array([per[(h, n_ref, max_steps[0])] for h in sizes])
+        F = np.array([per[(solvers[0], h, n_ref, max_steps[0])] for h in sizes])
         ref, orders = richardson(sizes, F)
         # where the finer runs stopped early: the finest run that got there is the reference
         for j in range(F.shape[1]):
@@ -199,7 +276,7 @@ def run_bench_fe(*, cases=("milliq", "cacl2"), sizes=DEFAULT_SIZES, steps=(20, 4
     return {"rows": rows, "reference": refs, "jit": jit}
 
 
-COLUMNS = ("case", "h_near_nm", "steps", "max_step_nm", "elements", "dofs", "increments", "newton_iterations",
+COLUMNS = ("case", "solver", "h_near_nm", "steps", "max_step_nm", "elements", "dofs", "increments", "newton_iterations",
            "wall_time", "cpu_time", "error", "depths_compared", "depth_reached_nm",
            "assembly", "factorisation", "contact", "overhead",
            "newton_per_factorisation", "status")

@@ -131,14 +131,35 @@ def _scipy_next(pat: _Pattern, A):
 # -------------------------------------------------------------------------------- PARDISO
 
 _MKL = None
+_MKL_LIB = None
+_DOMAIN_PARDISO = 4           # MKL_DOMAIN_PARDISO
+
+
+def pardiso_threads(n: int | None = None) -> int:
+    """Set (``n``) and return the number of threads of MKL's PARDISO (not BLAS).
+
+    Unless MKL_NUM_THREADS or MKL_DOMAIN_NUM_THREADS is set, afmcell uses 1: on this 2-core
+    machine under load, one thread factorised the 5k-50k-dof tangents 1-3x faster than two
+    (threads spin-wait for a busy core), and the assembly is serial anyway (docs/fe_bench.md).
+    """
+    _mkl_pardiso()
+    if n is not None:
+        _MKL_LIB.MKL_Domain_Set_Num_Threads(ctypes.c_int(int(n)), ctypes.c_int(_DOMAIN_PARDISO))
+    return int(_MKL_LIB.MKL_Domain_Get_Max_Threads(ctypes.c_int(_DOMAIN_PARDISO)))
 
 
 def _mkl_pardiso():
     """The ``pardiso`` entry of MKL (located by pypardiso; PYPARDISO_MKL_RT overrides)."""
-    global _MKL
+    global _MKL, _MKL_LIB
     if _MKL is None:
+        import os  # noqa: PLC0415
+
         import pypardiso  # noqa: PLC0415
-        fn = pypardiso.PyPardisoSolver().libmkl.pardiso
+        _MKL_LIB = lib = pypardiso.PyPardisoSolver().libmkl
+        lib.MKL_Domain_Get_Max_Threads.restype = ctypes.c_int
+        if not (os.environ.get("MKL_NUM_THREADS") or os.environ.get("MKL_DOMAIN_NUM_THREADS")):
+            lib.MKL_Domain_Set_Num_Threads(ctypes.c_int(1), ctypes.c_int(_DOMAIN_PARDISO))
+        fn = lib.pardiso
         i32p = ctypes.POINTER(ctypes.c_int32)
         fn.argtypes = [ctypes.c_void_p, i32p, i32p, i32p, i32p, i32p, ctypes.c_void_p,
                        ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, i32p,
@@ -213,6 +234,7 @@ class _PardisoHandle:
 
     def analyse(self, data):
         a = np.ascontiguousarray(data if self.sel is None else data[self.sel], dtype=np.float64)
+        self.threads = pardiso_threads()
         self._check(_pardiso_call(self.pt, self.mtype, 11, self.n, a, self.ia, self.ja,
                                   self.iparm), "analysis")
         self.analysed = True
@@ -248,9 +270,11 @@ def _pardiso_factor(fz, pat: _Pattern, A):
         sym = fz._sym_known
     mtype = -2 if sym else 11
     h = fz._handles.get(mtype)
-    if h is None:
+    # MKL crashed (segfault) on a factorisation with another thread count than its analysis
+    if h is None or h.threads != pardiso_threads():
         t0 = time.perf_counter()
-        h = fz._handles[mtype] = _PardisoHandle(pat, mtype)
+        if h is None:
+            h = fz._handles[mtype] = _PardisoHandle(pat, mtype)
         h.analyse(A.data)
         fz.stats["analyses"] += 1
         fz.stats["t_analysis"] += time.perf_counter() - t0
@@ -315,6 +339,7 @@ class Factorizer:
         self._handles = {}
         self._sym_known = None
         self._chol = None
+        self._last = None
         self.calls_on_pattern = 0
 
     def __call__(self, A):
@@ -341,7 +366,15 @@ class Factorizer:
         self.calls_on_pattern += 1
         self.stats["factorisations"] += 1
         self.stats["t_factor"] += time.perf_counter() - t0
+        self._last = solve
         return solve
+
+    def last_solve_for(self, A):
+        """The solve of the most recent factorisation if ``A`` has its pattern, else None
+        (for chord / modified-Newton steps, newton.py)."""
+        if self._last is None or self._pat is None or A is None:
+            return None
+        return self._last if self._pat.matches(A) else None
 
 
 def available() -> list[str]:

@@ -6,6 +6,14 @@ past its dry state) has infinite energy and is a failed line-search trial, not a
 Convergence is measured per dof against ``rtol * max(|F_contact|, f_ref) + atol`` (the
 contact force, with an absolute floor far below 1 pN; fe_notes.md: a residual relative to the
 total external load would allow pN errors), plus an optional per-dof scale of other loads.
+
+Optional chord (modified Newton) steps, ``NewtonOptions(chord=k)``: an iteration first tries
+the last factorisation of ``factorize`` (if it has one on the same sparsity pattern, e.g. from
+the previous Newton solve of the same increment, before the contact multipliers were
+updated) with the current residual. The full step is taken if the trial state is valid and
+its residual is at most ``chord_rate`` times the current one (a stronger test than the line
+search's own residual test); otherwise the iteration factorises afresh as usual. At most
+``k`` chord steps follow one factorisation.
 """
 
 from __future__ import annotations
@@ -39,6 +47,9 @@ class NewtonStatus:
     line_search_cuts: int = 0
     roundoff: bool = False
     history: list = field(default_factory=list)
+    factorisations: int = 0     # fresh factorisations (the rest were chord steps)
+    chord_steps: int = 0        # accepted chord steps (counted in ``iterations``)
+    chord_rejected: int = 0     # chord trials that fell back to a fresh factorisation
 
 
 @dataclass
@@ -51,6 +62,14 @@ class NewtonOptions:
     armijo: float = 1e-4
     energy_noise: float = 1e-13  # relative round-off level of the total energy
     residual_accept: float = 0.5  # also accept a step that cuts the residual by this factor
+    chord: int = 0              # chord steps allowed per factorisation (0: full Newton)
+    chord_rate: float = 0.1     # a chord step must cut the residual by this factor
+
+
+def _last_factor(factorize, A):
+    """The solve of ``factorize``'s most recent factorisation if it is of ``A``'s pattern."""
+    last = getattr(factorize, "last_solve_for", None)
+    return last(A) if last is not None else None
 
 
 def newton(evaluate, u, constraints, factorize, *, opts: NewtonOptions = NewtonOptions(),
@@ -69,7 +88,16 @@ def newton(evaluate, u, constraints, factorize, *, opts: NewtonOptions = NewtonO
     cuts = 0
     stagn = 0
     prev = np.inf
-    for it in range(opts.maxit + 1):
+    n_fac = n_chord = n_rej = 0
+    since = opts.chord            # chord steps left with the current factor (cross-call: try)
+    it = 0
+
+    def status(conv, n, res, tol_, **kw):
+        return NewtonStatus(conv, n, res, tol_, line_search_cuts=cuts, history=hist,
+                            factorisations=n_fac, chord_steps=n_chord, chord_rejected=n_rej,
+                            **kw)
+    A = None
+    while it <= opts.maxit:
         constraints.apply(ev.R, ev.data)
         tol = opts.rtol * max(abs(ev.force), opts.f_ref) + opts.atol
         if ext_scale is not None:
@@ -81,18 +109,36 @@ def newton(evaluate, u, constraints, factorize, *, opts: NewtonOptions = NewtonO
             ok = rn <= tol
         hist.append(rn)
         if ok:
-            return u, ev, NewtonStatus(True, it, rn, tol, line_search_cuts=cuts, history=hist)
+            return u, ev, status(True, it, rn, tol)
         if it == opts.maxit:
             break
+        if ev.data is not None:
+            A = matrix(ev.data)
+        if 0 < since:
+            chord = _chord_step(evaluate, u, ev, A, constraints, factorize, opts, rn, timings)
+            if chord is not None:
+                u, ev = chord
+                n_chord += 1
+                since -= 1
+                prev = rn
+                it += 1
+                continue
+            n_rej += 1
+        if ev.data is None:                 # after a chord step: the tangent is needed now
+            ev = evaluate(u, 2)
+            constraints.apply(ev.R, ev.data)
+            A = matrix(ev.data)
         t0 = time.perf_counter()
         try:
-            du = -factorize(matrix(ev.data))(ev.R)
+            du = -factorize(A)(ev.R)
         except ConvergenceError as err:
-            return u, ev, NewtonStatus(False, it, rn, tol, reason=err.reason, history=hist)
+            return u, ev, status(False, it, rn, tol, reason=err.reason)
+        n_fac += 1
+        since = opts.chord
         if timings is not None:
             timings.factorisation += time.perf_counter() - t0
         if not np.all(np.isfinite(du)):
-            return u, ev, NewtonStatus(False, it, rn, tol, reason="non-finite step", history=hist)
+            return u, ev, status(False, it, rn, tol, reason="non-finite step")
         du[constraints.fixed] = 0.0
         slope = float(ev.R @ du)
         phi0 = ev.energy
@@ -125,8 +171,7 @@ def newton(evaluate, u, constraints, factorize, *, opts: NewtonOptions = NewtonO
                 s *= 0.5
             cuts += 1
         if accepted is None:
-            return u, ev, NewtonStatus(False, it, rn, tol, reason="line search failed",
-                                       line_search_cuts=cuts, history=hist)
+            return u, ev, status(False, it, rn, tol, reason="line search failed")
         u = u + s * du
         ev = accepted if accepted.data is not None else evaluate(u, 2)
         # round-off floor: the step no longer changes the state and the residual stalls
@@ -135,9 +180,34 @@ def newton(evaluate, u, constraints, factorize, *, opts: NewtonOptions = NewtonO
             if stagn >= 2:
                 constraints.apply(ev.R, ev.data)
                 rn2 = float(np.max(np.abs(ev.R)))
-                return u, ev, NewtonStatus(rn2 <= 1e3 * tol, it + 1, rn2, tol,
-                                           reason="round-off floor", roundoff=True,
-                                           line_search_cuts=cuts, history=hist)
+                return u, ev, status(rn2 <= 1e3 * tol, it + 1, rn2, tol,
+                                     reason="round-off floor", roundoff=True)
         prev = rn
-    return u, ev, NewtonStatus(False, opts.maxit, hist[-1], tol, reason="max iterations",
-                               line_search_cuts=cuts, history=hist)
+        it += 1
+    return u, ev, status(False, opts.maxit, hist[-1], tol, reason="max iterations")
+
+
+def _chord_step(evaluate, u, ev, A, constraints, factorize, opts, rn, timings):
+    """Try one full step with the last factorisation: (u, ev) if accepted, else None."""
+    t0 = time.perf_counter()
+    solve = _last_factor(factorize, A)
+    if solve is None:
+        return None
+    try:
+        du = -solve(ev.R)
+    except (ConvergenceError, RuntimeError):
+        return None
+    finally:
+        if timings is not None:
+            timings.factorisation += time.perf_counter() - t0
+    if not np.all(np.isfinite(du)):
+        return None
+    du[constraints.fixed] = 0.0
+    un = u + du
+    trial = evaluate(un, 1)
+    if trial.status != 0:
+        return None
+    constraints.apply(trial.R)
+    if float(np.max(np.abs(trial.R))) > opts.chord_rate * rn:
+        return None
+    return un, trial

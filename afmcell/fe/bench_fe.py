@@ -124,7 +124,9 @@ def solver_table(*, cases=("cacl2", "milliq"), meshes=("coarse", "default", "fin
     for case in cases:
         for mesh in meshes:
             spec = case_spec(case, mesh=mesh)
-            A, b = _tangent(spec)
+            A, _ = _tangent(spec)
+            # a right-hand side with every dof loaded (the residual at u = 0 may vanish)
+            b = np.random.default_rng(0).standard_normal(A.shape[0]) * np.abs(A.diagonal())
             x_ref = None
             per = {}
             for name in solvers:

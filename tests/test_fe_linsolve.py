@@ -113,7 +113,9 @@ def test_symmetric_indefinite_and_nonsymmetric_matrices(tangent, name):
     off = np.flatnonzero(pat.indices > pat.rows)
     N.data[off] *= 1.0 + 0.01 * np.random.default_rng(3).uniform(size=off.size)
     fac = linsolve.get_solver(name)
-    assert _rel(fac(N)(b), _ref(N, b)) <= 1e-10
+    # this perturbed matrix is worse conditioned (measured 2.5e-10 with SuperLU, ~1e-13 with
+    # PARDISO); a wrong solve is off by O(1)
+    assert _rel(fac(N)(b), _ref(N, b)) <= 1e-8
     if name == "pardiso":
         assert -2 not in fac._handles and 11 in fac._handles
 

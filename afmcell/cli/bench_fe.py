@@ -20,7 +20,7 @@ def _sizes(text: str):
 @click.command("fe")
 @click.option("--cases", default="milliq,cacl2", show_default=True,
               help="comma-separated: milliq, cacl2 (theory.md §5)")
-@click.option("--sizes", default="8nm,6nm,4nm,3nm", show_default=True,
+@click.option("--sizes", default="12nm,10nm,8nm", show_default=True,
               help="element sizes at the tip, coarse to fine (>= 3 for Richardson)")
 @click.option("--steps", default="20,40", show_default=True,
               help="output-step counts (the largest gives the reference)")

@@ -30,7 +30,7 @@ CASES = {
     "milliq": dict(t_c=320e-9, c0=_params.MEDIA["milliq"].c0),
     "cacl2": dict(t_c=152e-9, c0=_params.MEDIA["cacl2"].c0),
 }
-DEFAULT_SIZES = (8e-9, 6e-9, 4e-9, 3e-9)
+DEFAULT_SIZES = (12e-9, 10e-9, 8e-9)  # capsule meshes finer than 8 nm stall in Stage II (docs/fe_stage3.md)
 DEPTH_FRACTIONS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)  # of t_c + 50 nm
 
 

@@ -55,7 +55,8 @@ class NewtonStatus:
 @dataclass
 class NewtonOptions:
     rtol: float = 1e-6          # relative to the contact force
-    atol: float = 1e-17         # N, absolute floor (1e-5 pN)
+    atol: float = 1e-16         # N, absolute floor (1e-4 pN; 1e-17 took 2.2x the Newton
+    #                             iterations for force changes <= 8e-5 relative: fe_stage3.md)
     f_ref: float = 0.0          # N, lower bound of the force scale
     maxit: int = 25
     ls_max: int = 12

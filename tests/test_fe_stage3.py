@@ -80,3 +80,17 @@ def test_rigid_base_ends_the_curve_with_a_warning():
     assert r.depth_reached <= T_C - 3e-9 + 1e-12
     assert any("rigid base" in w for w in r.warnings)
     assert math.isfinite(r.force[-1])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("medium,t_c", [("cacl2", 152e-9), ("milliq", 320e-9)])
+def test_table1_cells_reach_stage3(medium, t_c):
+    """The paper's two cells, default preset (8 nm at the tip): docs/fe_stage3.md."""
+    r = simulate(SceneSpec(t_c=t_c, c0=MEDIA[medium].c0, depth=t_c + 20e-9, steps=20))
+    assert r.converged, r.status
+    d0, i = _onset(r)
+    assert t_c - 6e-9 < d0 < t_c - 3e-9
+    d, f = np.asarray(r.path["depth"]), np.asarray(r.path["force"])
+    assert f[i - 1] < 12e-12                          # Stage II: pN with Table 1's N
+    k = _slope(d, f, d0 + 2e-9, d0 + 10e-9)
+    assert 0.33 < k < 0.38                            # 0.358 N/m measured; paper 0.074-0.082

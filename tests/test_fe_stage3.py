@@ -61,6 +61,10 @@ def test_stage3_is_reached_and_is_the_envelope(runs):
         assert k == pytest.approx(k_env, rel=0.03)
         # Table 1 envelope: 0.3-0.4 N/m near the apex (0.55-0.6 of Vella's thin-shell value)
         assert 0.25 < k < 0.45
+        st = r.to_dict()["stages"]                 # the same numbers in the JSON record
+        assert st["II_III_onset_m"] == d0 and st["stage3_slope_N_per_m"] == pytest.approx(k)
+        assert st["film_thickness_m"] == film
+    assert env.to_dict()["stages"]["II_III_onset_m"] is None
 
 
 def test_film_moves_the_onset_not_the_slope(runs):

@@ -179,6 +179,14 @@ def simulate(geometry, t_c, t_e, R, E_e, nu, p, N, chi, z0, C0, c0_text, R_t, ha
         click.echo(ANGLE_NOTE + f" ({math.degrees(half_angle):.4g} deg)")
         if len(res.force):
             click.echo(f"force at {res.depth[-1] * 1e9:.4g} nm: {res.force[-1] * 1e9:.6g} nN")
+        st = record["stages"]
+        if st["II_III_onset_m"] is not None:
+            slope = st["stage3_slope_N_per_m"]
+            click.echo(f"Stage II -> III (tip on the envelope through the "
+                       f"{st['film_thickness_m'] * 1e9:.3g} nm capsule film) at "
+                       f"{st['II_III_onset_m'] * 1e9:.4g} nm"
+                       + (f"; Stage III slope {slope:.4g} N/m (2-10 nm past it)"
+                          if slope is not None else ""))
         if output:
             click.echo(f"wrote {output} and {stem}.json")
     if not res.converged:

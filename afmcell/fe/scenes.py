@@ -268,6 +268,27 @@ class SimResult:
     def converged(self) -> bool:
         return self.status == "ok"
 
+    def stages(self) -> dict:
+        """Stage II -> III onset (the tip starts to bear on the envelope through the capsule
+        film) and the Stage III slope 2-10 nm past it (least squares on the increments)."""
+        out = {"film_thickness_m": self.spec.film_thickness, "II_III_onset_m": None,
+               "stage3_slope_N_per_m": None, "stage3_slope_window_m": [2e-9, 10e-9]}
+        ff = np.asarray(self.path.get("film_force", []), dtype=float)
+        on = np.nonzero(ff > 0)[0]
+        if not on.size:
+            out["note"] = "Stage III not reached (the tip never bore on the envelope)"
+            return out
+        d = np.asarray(self.path["depth"], dtype=float)
+        f = np.asarray(self.path["force"], dtype=float)
+        d0 = float(d[on[0]])
+        out["II_III_onset_m"] = d0
+        m = (d >= d0 + 2e-9) & (d <= d0 + 10e-9)
+        if m.sum() >= 3:
+            out["stage3_slope_N_per_m"] = float(np.polyfit(d[m], f[m], 1)[0])
+        else:
+            out["note"] = "fewer than 3 increments 2-10 nm past the onset: no slope"
+        return out
+
     def to_dict(self) -> dict:
         def f(x):
             x = float(x)
@@ -284,6 +305,7 @@ class SimResult:
                 "depth_reference": "first contact with the capsule surface after turgor",
                 "angle_convention": "half-angle of the cone (axis to flank)",
                 "warnings": list(self.warnings),
+                "stages": self.stages(),
                 "curve": {"depth_m": [float(x) for x in self.depth],
                           "force_N": [float(x) for x in self.force]},
                 "increments_path": {k: [float(x) for x in np.asarray(self.path[k])]

@@ -27,6 +27,7 @@ import numpy as np
 
 from ..errors import ConvergenceError, ParameterError
 from ..physics.forward import winkler_force
+from .surrogate_cell import _loglog, check_envelope, force_from_series
 
 CAPSULE_LABEL = "capsule: analytic gel model, FE table pending"
 ENVELOPE_TABLE = "envelope_fe_t1.npz"
@@ -126,24 +127,14 @@ class CellModel:
         depth = np.asarray(depth, dtype=float)
         dtop = float(max(depth.max(), 1e-9))
         g = dtop * self._g_unit
-        Fe = np.asarray(self.envelope.force(p, g), dtype=float)
-        if not (np.all(np.isfinite(Fe)) and Fe[0] > 0 and np.all(np.diff(Fe) > 0)):
-            raise ConvergenceError("the envelope table is not positive and increasing here",
-                                   reason="non-monotone response")
+        Fe = check_envelope(self.envelope.force(p, g))
         dc, Fc, dmax = self.capsule_curve(p)
         lF = np.linspace(math.log(min(Fe[0], Fc[0])), math.log(Fe[-1]), self.n)
         d_env = np.exp(_loglog(lF, np.log(Fe), np.log(g)))
         lfc, ldc = np.log(Fc), np.log(dc)
         d_cap = np.exp(_loglog(lF, lfc, ldc))
         d_cap = np.where(lF > lfc[-1], dmax, d_cap)       # compacted: no more depth
-        d_tot = d_env + d_cap
-        if np.any(np.diff(d_tot) <= 0):
-            raise ConvergenceError("series composition: depth not increasing with force",
-                                   reason="non-monotone response")
-        out = np.zeros_like(depth)
-        pos = depth > 0
-        out[pos] = np.exp(np.interp(np.log(depth[pos]), np.log(d_tot), lF))
-        return out
+        return force_from_series(depth, lF, d_env + d_cap)
 
     def envelope_depth(self, params: Mapping, depth) -> np.ndarray:
         """The envelope's share of the depth at the model's force (to flag a fit that uses the
@@ -167,13 +158,3 @@ class CellModel:
                 "envelope_depth_max": self.envelope_depth_max,
                 "composition": "series: d = d_capsule(F) + d_envelope(F)",
                 "c0": self.c0, "R_t": self.R_t, "half_angle": self.half_angle}
-
-
-def _loglog(x, xp, yp):
-    """``np.interp`` continued as a power law below the first sample (log-log straight
-    line) and held beyond the last."""
-    y = np.interp(x, xp, yp)
-    low = x < xp[0]
-    if low.any():
-        y[low] = yp[0] + (yp[1] - yp[0]) / (xp[1] - xp[0]) * (x[low] - xp[0])
-    return y

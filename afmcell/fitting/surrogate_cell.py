@@ -317,6 +317,33 @@ def series_force(f_soft: Callable, f_stiff: Callable, depth, *, soft_max: float 
     return out
 
 
+def check_envelope(Fe) -> np.ndarray:
+    """The envelope table's forces on a depth grid: positive and increasing, or an error."""
+    Fe = np.asarray(Fe, dtype=float)
+    if not (np.all(np.isfinite(Fe)) and Fe[0] > 0 and np.all(np.diff(Fe) > 0)):
+        raise ConvergenceError("the envelope table is not positive and increasing here",
+                               reason="non-monotone response")
+    return Fe
+
+
+def force_from_series(depth, lF, d_tot, *, strict: bool = False) -> np.ndarray:
+    """Invert a series composition ``d_tot(ln F)`` at ``depth`` (0 where depth <= 0).
+
+    ``strict``: a depth beyond the sampled range is an error (else it is extrapolated flat)."""
+    depth = np.asarray(depth, dtype=float)
+    if np.any(np.diff(d_tot) <= 0):
+        raise ConvergenceError("series composition: depth not increasing with force",
+                               reason="non-monotone response")
+    out = np.zeros_like(depth)
+    pos = depth > 0
+    kw = {"left": -np.inf, "right": np.nan} if strict else {}
+    out[pos] = np.exp(np.interp(np.log(depth[pos]), np.log(d_tot), lF, **kw))
+    if strict and np.any(np.isnan(out)):
+        raise ConvergenceError("series composition: depth beyond the sampled range",
+                               reason="out of range")
+    return out
+
+
 def _loglog(x, xp, yp):
     """``np.interp`` continued linearly beyond the low end (a power law in log-log) and held
     at the high end (beyond its last sample a part takes no more depth: rigid)."""
@@ -360,28 +387,14 @@ class CompositeSurrogate:
         depth = np.asarray(depth, dtype=float)
         dmax = float(depth.max())
         g = np.geomspace(dmax * 1e-4, dmax, self.n)          # envelope: F(d), inverted
-        Fe = np.asarray(self.envelope.force(p, g), dtype=float)
-        if not (np.all(np.isfinite(Fe)) and Fe[0] > 0 and np.all(np.diff(Fe) > 0)):
-            raise ConvergenceError("the envelope table is not positive and increasing here",
-                                   reason="non-monotone response")
+        Fe = check_envelope(self.envelope.force(p, g))
         fs = self.capsule.reduction.reduce(p)[2]     # the capsule table abscissa scale: F_s
         F_lo = min(Fe[0], self.capsule.u_axis.lo * fs)
         lF = np.linspace(math.log(F_lo), math.log(Fe[-1]), self.n)
         F = np.exp(lF)
         d_env = np.exp(_loglog(lF, np.log(Fe), np.log(g)))
         d_cap = np.asarray(self.capsule.force(p, F), dtype=float)     # depth at force
-        d_tot = d_env + d_cap
-        if np.any(np.diff(d_tot) <= 0):
-            raise ConvergenceError("series composition: depth not increasing with force",
-                                   reason="non-monotone response")
-        out = np.zeros_like(depth)
-        pos = depth > 0
-        out[pos] = np.exp(np.interp(np.log(depth[pos]), np.log(d_tot), lF,
-                                    left=-np.inf, right=np.nan))
-        if np.any(np.isnan(out)):
-            raise ConvergenceError("series composition: depth beyond the sampled range",
-                                   reason="out of range")
-        return out
+        return force_from_series(depth, lF, d_env + d_cap, strict=True)
 
     def inside(self, params: Mapping) -> bool:
         p = {**self.base_params, **params}

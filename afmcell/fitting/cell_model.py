@@ -25,7 +25,7 @@ from typing import Mapping
 
 import numpy as np
 
-from ..errors import ConvergenceError, ParameterError
+from ..errors import ParameterError
 from ..physics.forward import winkler_force
 from .surrogate_cell import _loglog, check_envelope, force_from_series
 

@@ -7,7 +7,7 @@ paper's cells (docs/fe_solver.md, "Stage III", has the 152 / 320 nm runs). Check
 - past the onset the force is the envelope's: the Stage III slope equals that of an
   envelope-only run (t_c = 0, an independent scene with no capsule and no film) within 3 %;
 - the film thickness (a regularisation of the unresolved last nm of gel) moves the onset by
-  its own change and leaves the slope alone (2 % between 2 and 5 nm... here 1.5 and 3 nm);
+  its own change and leaves the slope alone (here 1.5 vs 3 nm: slope within 2 %);
 - on a rigid base the curve ends, with a warning, where the tip meets the base.
 """
 import math

@@ -117,8 +117,7 @@ class Problem:
         if use_film:
             self.film = Contact(self.asm, film_tip(tip, film), beta=beta, edge_set="interface")
             self.film.kscale = float(kscale)
-            fixed_nodes = np.concatenate([mesh.node_sets["bottom"]])
-            self.film_rigid = bool(np.all(np.isin(iface.ravel(), fixed_nodes)))
+            self.film_rigid = bool(np.all(np.isin(iface.ravel(), mesh.node_sets["bottom"])))
         self.pressure = None
         if pressure and mesh.edge_sets["pressure"].shape[0]:
             from .pressure import FollowerPressure  # H4b (kernels.py section 3)

@@ -20,6 +20,14 @@ the current material tangent of the edge's nodes over the edge's area (fe_notes.
 penalty scaled by the undeformed gel became far too soft once the gel under the tip
 compacted, and let the surface slide into the cap). The energy is exact for fixed
 ``lambda, eps``, so Newton's line search works on the total potential.
+
+Two additions take the indentation through the capsule (docs/fe_stage3.md):
+
+- **Axis point constraint.** The axis node gets its own AL constraint, ``z_apex - z >= 0``. Its
+  weighted gap loses its weight at ``r = 0``, and at the old stall it sat 2.9 nm inside the cap.
+- **Film contact.** A second :class:`Contact`, built on the 'interface' edges (the capsule's
+  bonded face) and on :func:`film_tip` (the tip offset by ``h``), lets the tip bear on the
+  envelope through a capsule film of thickness ``h``.
 """
 
 from __future__ import annotations

@@ -214,9 +214,12 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
     depths = np.asarray(depths, dtype=float)
     if depths.ndim != 1 or depths.size == 0 or np.any(np.diff(depths) <= 0) or depths[0] <= 0:
         raise ParameterError("depths must be a non-empty increasing list of positive depths")
-    pb = Problem(mesh, materials, tip, pressure=pressure, beta=opts.beta,
-                 kscale=opts.curvature_tangent, r0=opts.contact_r0, film=opts.film,
-                 axis_point=opts.axis_point)
+    def make_problem(m):
+        return Problem(m, materials, tip, pressure=pressure, beta=opts.beta,
+                       kscale=opts.curvature_tangent, r0=opts.contact_r0, film=opts.film,
+                       axis_point=opts.axis_point)
+
+    pb = make_problem(mesh)
     fac = get_solver(opts.solver)
     timings = pb.asm.timings
     nopt = opts.newton
@@ -309,9 +312,7 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
             lam = transfer_multipliers(mesh, u, old[0].contact.lam, new_mesh, un,
                                        old[0].asm.quad, old[0].contact.snodes,
                                        old[0].contact.sidx)
-            pb = Problem(new_mesh, materials, tip, pressure=pressure, beta=opts.beta,
-                         kscale=opts.curvature_tangent, r0=opts.contact_r0, film=opts.film,
-                 axis_point=opts.axis_point)
+            pb = make_problem(new_mesh)
             timings = pb.asm.timings
             if pb.pressure is not None:
                 pb.pressure.p = pressure

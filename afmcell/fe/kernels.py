@@ -280,6 +280,20 @@ def gel_pi_batch(J, Jm1, chi, a, c, pi, dpi):
 
 
 @njit(**JIT)
+def _isotropic_tangent(D, lam, mu):
+    """``D (4, 4)`` in (rr, zz, thth, rz) Voigt order, engineering shear: ``lam`` on the
+    normal block, ``+ 2 mu`` on its diagonal, ``mu`` for shear (both materials' tangents)."""
+    for i in range(4):
+        for j in range(4):
+            D[i, j] = 0.0
+    for i in range(3):
+        for j in range(3):
+            D[i, j] = lam
+        D[i, i] += 2.0 * mu
+    D[3, 3] = mu
+
+
+@njit(**JIT)
 def gel_axi(prm, frr, frz, fzr, fzz, ftt, tau, D):
     """Compact axisymmetric form of :func:`gel_point` for element loops (no allocation).
 
@@ -315,14 +329,7 @@ def gel_axi(prm, frr, frz, fzr, fzz, ftt, tau, D):
     tau[1] = mun * (bzz - 1.0) + jf1
     tau[2] = mun * (btt - 1.0) + jf1
     tau[3] = mun * l2 * (frr * fzr + frz * fzz)
-    for i in range(4):
-        for j in range(4):
-            D[i, j] = 0.0
-    for i in range(3):
-        for j in range(3):
-            D[i, j] = k1
-        D[i, i] += 2.0 * k2
-    D[3, 3] = k2
+    _isotropic_tangent(D, k1, k2)
     W = s3 * (0.5 * nv * (brr + bzz + btt - 3.0 - 2.0 * np.log(J)) + fv)
     if not (np.isfinite(W) and np.isfinite(tau[0]) and np.isfinite(tau[1])
             and np.isfinite(tau[2]) and np.isfinite(D[0, 0])):
@@ -417,14 +424,7 @@ def _material(code, props, frr, frz, fzr, fzz, ftt, tau, D):
     tau[3] = mun * brz
     lam_e = jf1 + jf2
     mu_e = mun - jf1
-    for i in range(4):
-        for j in range(4):
-            D[i, j] = 0.0
-    for i in range(3):
-        for j in range(3):
-            D[i, j] = lam_e
-        D[i, i] += 2.0 * mu_e
-    D[3, 3] = mu_e
+    _isotropic_tangent(D, lam_e, mu_e)
     return W, J, 0
 
 

@@ -290,3 +290,55 @@ def test_refine_polishes_a_surrogate_optimum_with_the_forward_model():
     assert ref.models["refine"]["chisqr_refined"] <= ref.models["refine"]["chisqr_surrogate"] + 1e-6
     for n, v in TRUE.items():     # the refined fit is at least as close to the truth
         assert abs(ref.parameters[n].value / v - 1) <= abs(first.parameters[n].value / v - 1) + 0.01
+
+
+def _shifted_data(seed, shift, true=TRUE, n=300, model=toy):
+    """Depths measured from a contact estimate ``shift`` late: the true depth is d + shift."""
+    rng = np.random.default_rng(seed)
+    d = np.linspace(1e-9, true["t_c"] + 150e-9 - shift, n)
+    return d, model(true, d + shift) + NOISE * rng.standard_normal(n)
+
+
+def toy_fixed_onset(params, d):
+    """``toy`` with a transition 10 nm wide whatever t_c (the toy's own width, 3.3 % of t_c,
+    would tell t_c from the shape of the onset alone)."""
+    tc, N, p, E = params["t_c"], params["N"], params["p"], params["E_e"]
+    w = 10e-9
+    ramp = w * np.logaddexp(0.0, (d - tc) / w)
+    return (20e-12 * (N / 1e24) ** 1.2 * (d / tc) ** 2 + (2.6e-10 * E + 3.75e-7 * p) * ramp
+            + 3.75 * p * ramp ** 2)
+
+
+def test_contact_shift_is_fitted_and_its_error_reaches_t_c():
+    """A contact estimated 6 nm late with a 4 nm standard error: without the shift t_c comes
+    out 6 nm thin (many of its standard errors); with it t_c is within its (larger) error,
+    and the shift itself is found."""
+    d, f = _shifted_data(11, 6e-9)
+    fixed = {"E_e": TRUE["E_e"]}
+    r0 = stage23.fit_stage23(d, f, toy, noise=NOISE, starts=2, seed=0, fix=fixed, compare=False)
+    t0 = r0.parameters["t_c"]
+    assert abs(t0.value - (TRUE["t_c"] - 6e-9)) < 2e-9 and abs(t0.value - TRUE["t_c"]) > \
+        3 * t0.stderr
+    r = stage23.fit_stage23(d, f, toy, noise=NOISE, starts=2, seed=0, fix=fixed, compare=False,
+                            contact={"sigma": 4e-9})
+    tc, cs = r.parameters["t_c"], r.models["gel"]["contact_shift"]
+    assert tc.status == "fitted" and abs(tc.value - TRUE["t_c"]) < 2.5 * tc.stderr
+    assert tc.stderr > 2 * t0.stderr
+    assert cs["unit"] == "m" and abs(cs["value"] - 6e-9) < 2.5 * cs["stderr"]
+    assert "dx" not in r.parameters and "dx" not in r.models["gel"]["identifiability"]
+
+
+def test_unresolved_contact_leaves_t_c_undetermined_when_stage2_is_in_the_noise():
+    """The contact taken at the onset of measurable force (a uniform range behind it) and a
+    Stage II below the noise: t_c and the contact trade off along the Stage III onset, so t_c
+    is not determinable; the Stage III spring is still read."""
+    weak = dict(TRUE, N=1e22)                 # Stage II: 20 pN (1e22/1e24)^1.2 = 0.08 pN
+    d, f = _shifted_data(12, 120e-9, true=weak, model=toy_fixed_onset)
+    r = stage23.fit_stage23(d, f, toy_fixed_onset, noise=NOISE, starts=3, seed=0,
+                            fix={"E_e": TRUE["E_e"]}, compare=False,
+                            contact={"lo": 0.0, "hi": 400e-9})
+    tc = r.parameters["t_c"]
+    assert tc.status == "not_determinable" and "contact" in tc.reason
+    assert abs(r.correlations["t_c|dx"]) > 0.95
+    assert r.parameters["p"].status == "fitted"
+    assert abs(r.parameters["p"].value / TRUE["p"] - 1) < 0.1

@@ -146,12 +146,17 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                 profile=False, compare: bool = True, hertz: Callable | None = None,
                 corr_threshold: float = 0.95, rel_stderr_max: float = 0.5,
                 max_nfev: int = 400, model_name: str = "gel",
-                model_rel_error: float = 0.0) -> Stage23Result:
+                model_rel_error: float = 0.0, contact: Mapping | None = None) -> Stage23Result:
     """Fit Stages II/III; see the module docstring. ``depth`` [m] from first contact with the
     capsule surface, ``force`` [N] (baseline removed), ``noise`` [N] per point; ``profile``:
     ``True`` (every free parameter) or an iterable of names to profile; ``model_rel_error``:
     the forward model's relative error (e.g. a surrogate's measured error against the FE),
-    added to the noise in quadrature so that it is not read as information."""
+    added to the noise in quadrature so that it is not read as information; ``contact``: the
+    uncertainty of the depth origin, fitted as a shift ``dx`` of it (the model is evaluated at
+    ``depth + dx``): ``{"sigma": s}`` a Gaussian prior of width ``s`` [m] (a contact resolved by
+    the Stage I fit or the force, with its standard error), ``{"lo": a, "hi": b}`` a uniform
+    range (a contact taken at the onset of measurable force: the tip may have touched the
+    soft capsule up to ``b`` earlier). Its covariance with ``t_c`` is in ``t_c``'s error."""
     d = np.asarray(depth, dtype=float)
     f = np.asarray(force, dtype=float)
     if d.shape != f.shape or d.size < 8:
@@ -163,6 +168,18 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     coords, fixed = _coords(box, fix, priors)
     if not coords:
         raise ParameterError("every parameter is fixed: nothing to fit")
+    sig_c, model = None, _shifted(model) if contact else model
+    if contact:
+        if "sigma" in contact:
+            sig_c = float(contact["sigma"])
+            if not (sig_c > 0 and math.isfinite(sig_c)):
+                raise ParameterError(f"contact sigma must be positive, got {sig_c!r}")
+            coords["dx"] = _Coord("dx", -6.0 * sig_c, 6.0 * sig_c, "lin")
+        else:
+            lo, hi = float(contact["lo"]), float(contact["hi"])
+            if not lo < hi:
+                raise ParameterError("contact range needs lo < hi")
+            coords["dx"] = _Coord("dx", lo, hi, "lin")
     other = dict(other_params or {})
     dl = np.asarray(double_layer(d), dtype=float) if double_layer else np.zeros_like(d)
     free = list(coords)
@@ -183,6 +200,8 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         # the forward model's own (measured) relative error, in quadrature with the noise
         sig = np.sqrt(noise ** 2 + (model_rel_error * m) ** 2) if model_rel_error else noise
         r = (f - m) / sig
+        if sig_c is not None:                          # the contact's Gaussian prior
+            r = np.append(r, coords["dx"].x(qvals["dx"]) / sig_c)
         return np.where(np.isfinite(r), r, BAD_RESIDUAL)
 
     def userfcn(params):
@@ -193,7 +212,9 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     for i in range(max(1, int(starts))):
         params = lmfit.Parameters()
         for n in free:
-            if i == 0:
+            if i == 0 and n == "dx":
+                q0 = coords[n].q(0.0)                  # the contact as estimated
+            elif i == 0:
                 q0 = coords[n].q(initial[n]) if initial and n in initial else 0.5
             else:
                 q0 = rng.uniform(0.02, 0.98)
@@ -230,7 +251,8 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     logs = [n for n in free if coords[n].scale == "log"]
     # profile likelihoods (in q, reported physically)
     profiles, prof_out = {}, {}
-    to_profile = (free if profile is True else [n for n in (profile or ()) if n in free])
+    to_profile = ([n for n in free if n != "dx"] if profile is True
+                  else [n for n in (profile or ()) if n in free and n != "dx"])
     if to_profile:
         for n in to_profile:
             pi = profile_interval(mini, n, result=res, threshold=scale, max_steps=12,
@@ -259,9 +281,19 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         for key in list(combos):
             combos[key] += (f", Stage III stiffness k = {k3['value']:.4g} "
                             f"+- {k3['stderr']:.2g} N/m")
-    verdicts = identify.assess(free, list(t_best), list(se_t), cov_t, log=logs,
+    phys_i = [i for i, n in enumerate(free) if n != "dx"]
+    verdicts = identify.assess([free[i] for i in phys_i], list(t_best[phys_i]),
+                               list(se_t[phys_i]), cov_t[np.ix_(phys_i, phys_i)], log=logs,
                                corr_threshold=corr_threshold, rel_stderr_max=rel_stderr_max,
                                profiles=profiles, combos=combos)
+    if "dx" in free and "t_c" in verdicts and not verdicts["t_c"].determinable:
+        r_dx = correlations.get("t_c|dx")
+        if r_dx is not None and abs(r_dx) > corr_threshold:
+            v = verdicts["t_c"]
+            verdicts["t_c"] = replace(v, reason=(
+                f"t_c and the contact point trade off (correlation {r_dx:+.3f}): the contact is "
+                "not resolved and the Stage II force does not fix where the capsule begins, so "
+                "the data determine only where Stage III begins; " + (v.reason or "")))
     parameters = {}
     for n in NAMES:
         unit = PARAMS[n].unit
@@ -285,6 +317,10 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
            "fixed": dict(fixed), "best": {n: best[n] for n in NAMES},
            "combinations": combo_out, "profiles": prof_out,
            "identifiability": {n: v.to_dict() for n, v in verdicts.items()},
+           "contact_shift": ({"value": best["dx"], "stderr": float(se_t[free.index("dx")]),
+                              "unit": "m", "prior": dict(contact),
+                              "note": "depth origin shift fitted with the cell (depth + dx)"}
+                             if "dx" in free else None),
            "notes": "stderr and correlations in the fitted coordinates (log10 for "
                     + ", ".join(logs) + "); AIC/BIC in the known-noise form"}
     if snr2 is not None and snr2 < 3 and "N" in free:
@@ -298,6 +334,15 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
             model(best, dd), dtype=float), double_layer=double_layer, other=other,
             n_gel_stage2=len([n for n in ("t_c", "N") if n in free]), hertz=hertz))
     return Stage23Result(parameters, best, correlations, models, verdicts, curves, tuple(warnings))
+
+
+def _shifted(model):
+    """``model`` with its depth origin shifted by ``params["dx"]`` (0 if absent)."""
+    def shifted(params, depth):
+        p = dict(params)
+        dx = float(p.pop("dx", 0.0))
+        return model(p, np.asarray(depth, dtype=float) + dx)
+    return shifted
 
 
 def _stage3_stiffness(model, physical, qbest, free, d, cov_q):

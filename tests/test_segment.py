@@ -95,3 +95,33 @@ def test_order_of_points_does_not_matter():
     perm = np.random.default_rng(5).permutation(x.size)
     b = segment(x[perm], F[perm], 10e-12)
     assert b.contact.value == pytest.approx(a.contact.value, abs=1e-12)
+
+
+def _step_curve(length, k3=0.3, seed=0, sigma=10e-12, t_c=150e-9):
+    """FE-like (docs/fe_stage3.md): a Stage II of a few pN, then the tip meets the envelope
+    through the capsule film and the force rises at k3 for ``length`` nm."""
+    rng = np.random.default_rng(seed)
+    x = np.linspace(600e-9, -(t_c + length), 1500)
+    d = np.clip(-x, 0.0, None)
+    w = 1e-9
+    ramp = w * np.logaddexp(0.0, (d - t_c) / w)
+    F = 5e-12 * d / t_c + k3 * ramp
+    return x, F + rng.normal(0.0, sigma, x.size)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_short_steep_stage3_is_found(seed):
+    """A 10 nm Stage III after a pN Stage II (the FE's shape) is shorter than the 20 nm
+    minimum but a steep step: found, with its onset and slope."""
+    x, F = _step_curve(10e-9, seed=seed)
+    s = segment(x, F, 10e-12)
+    s3 = s.stage("III")
+    assert s3.present
+    assert abs(s3.start.value - (-150e-9)) < 4e-9
+    assert s.stage3_slope == pytest.approx(0.3, rel=0.1)
+
+
+def test_too_short_step_is_not_stage3():
+    x, F = _step_curve(4e-9)
+    s = segment(x, F, 10e-12)
+    assert not s.stage("III").present

@@ -73,7 +73,9 @@ class SegmentOptions:
     stage1_window: float = 40e-9   # m, wider slope window to find the Stage I plateau
     onset_sigma: float = 4.0       # force onset: smoothed force above onset_sigma * its noise
     stage3_flatness: float = 0.3   # max relative slope change across the deepest Stage III part
-    stage3_min_length: float = 20e-9   # m, shortest Stage III accepted
+    stage3_min_length: float = 20e-9   # m, shortest Stage III accepted ...
+    stage3_min_length_steep: float = 6e-9   # m ... unless it is a steep step (below)
+    stage3_steep_ratio: float = 10.0   # step: final slope >= this x the slope one window before
     debye_length: float | None = None  # m: if given, lambda is fixed in the contact fit
     plateau_drop: float = 0.4      # Stage I: slope after contact below this fraction of before
     post_contact_linear: bool = False  # fit a linear post-contact term (else quadratic only)
@@ -139,18 +141,29 @@ def _stage3(xg, Fg, k, step, opts, noise):
     span = lin_x[0] - lin_x[-1]
     slope_change = abs(2 * coef[2] * span) / max(k_deep, 1e-30)
     length = x3 - xg[-1]
-    if length < opts.stage3_min_length:
+    # a short Stage III counts only as a steep step: the tip meets the envelope through the
+    # squeezed capsule (FE: a Stage II of pN, then 0.1-0.5 N/m), the final slope more than
+    # stage3_steep_ratio x the slope one slope window before the half-slope point; a
+    # stiffening capsule or a smooth indentation (Hertz: slope ~ sqrt(d)) stiffens gradually
+    w_pts = max(5, int(round(opts.slope_window / step)) | 1)
+    sk = noise * math.sqrt(12.0 / (w_pts ** 3)) / step   # slope noise of a local linear fit
+    j = max(0, i - w_pts)                       # one slope window before the half-slope point
+    k_before = max(float(k[j]), 2.0 * sk)
+    steep = k_end >= opts.stage3_steep_ratio * k_before
+    if length < opts.stage3_min_length and not (steep and length >=
+                                                 opts.stage3_min_length_steep):
+        why = (f"and not a steep step: slope {k_end:.3g} N/m against {k_before:.3g} N/m one "
+               f"slope window before it" if length >= opts.stage3_min_length_steep
+               else f"< {opts.stage3_min_length_steep * 1e9:.3g} nm")
         return False, None, None, None, (
             f"the near-linear deep part is only {length * 1e9:.3g} nm long (< "
-            f"{opts.stage3_min_length * 1e9:.3g} nm): no resolved envelope response")
+            f"{opts.stage3_min_length * 1e9:.3g} nm, {why}): no resolved envelope response")
     if slope_change > opts.stage3_flatness:
         return False, None, None, None, (
             f"force still curving at the deepest point (slope changes {slope_change:.0%} over "
             f"the last {span * 1e9:.3g} nm): the tip does not reach a linear envelope response")
     # uncertainty: slope noise / slope gradient at the crossing, floored by the step
     dkdx = abs(k1 - k0) / step if k1 != k0 else 0.0
-    w_pts = max(5, int(round(opts.slope_window / step)) | 1)
-    sk = noise * math.sqrt(12.0 / (w_pts ** 3)) / step   # slope noise of a local linear fit
     err = math.hypot(sk / dkdx if dkdx > 0 else w_pts * step, step)
     # the Stage III slope: a straight line through the deeper half of the stage
     half = xg <= 0.5 * (x3 + xg[-1])

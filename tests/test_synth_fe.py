@@ -61,3 +61,29 @@ def test_one_real_fe_sample_curve(tmp_path):
     assert cm["model"] == "fe"
     assert cm["t_c"] - 6e-9 < cm["stage3_onset"] < cm["t_c"]
     assert 0.1 < cm["stage3_slope_end"] < 0.5
+
+
+def test_curves_are_rewritten_from_stored_runs(tmp_path, monkeypatch):
+    """The FE runs saved beside the curves rewrite the same files without the FE; a stored
+    set from another seed is refused."""
+    monkeypatch.setattr(synth_fe, "run_fe", lambda spec: _fake_run(t_c=spec.t_c,
+                                                                   d3=spec.t_c - 4e-9))
+    kw = dict(n=2, conditions=("cacl2",), n_approach=300, n_retract=100)
+    runs = tmp_path / "runs.npz"
+    first = synth_fe.generate_fe(tmp_path / "a", runs_file=runs, **kw)
+    monkeypatch.setattr(synth_fe, "run_fe", None)          # no FE from here on
+    again = synth_fe.generate_fe(tmp_path / "b", from_runs=runs, **kw)
+    for p, q in zip(first, again):
+        assert p.read_bytes() == q.read_bytes()
+        assert p.with_suffix(".truth.json").name == q.with_suffix(".truth.json").name
+    with pytest.raises(Exception, match="no stored FE run"):
+        synth_fe.generate_fe(tmp_path / "c", from_runs=runs, seed=5, **kw)
+
+
+def test_box_cells_stay_inside_the_box_and_the_strain_limit():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        c = synth_fe.draw_box_cell(rng)
+        for k, (lo, hi, _) in synth_fe.BOX.items():
+            assert lo <= c[k] <= hi
+        assert c["p"] * c["R"] / (c["E_e"] * 26e-9) <= synth_fe.BOX_STRAIN_MAX

@@ -22,7 +22,16 @@ import click
               help="FE mesh preset with --forward fe (coarse | default | fine)")
 @click.option("--workers", type=click.IntRange(1, 64), default=1, show_default=True,
               help="FE runs in parallel with --forward fe")
-def generate(out_dir, n, seed, conditions, points, forward, mesh, workers):
+@click.option("--box", is_flag=True,
+              help="with --forward fe: draw t_c, N, p, E_e, R over the recovery box "
+                   "(docs/inversion.md) instead of around the condition's cell")
+@click.option("--from-runs", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="with --forward fe: rewrite the curves from stored FE runs (an "
+                   "OUT_DIR/fe_runs.npz of an earlier run) instead of running the FE")
+@click.option("--solver", type=click.Choice(["auto", "scipy", "pardiso"]), default="auto",
+              show_default=True, help="sparse solver of the FE runs")
+def generate(out_dir, n, seed, conditions, points, forward, mesh, workers, box, from_runs,
+             solver):
     """Write OUT_DIR/<condition>/<condition>_NNN.csv and .truth.json (synthetic, seeded).
 
     Stage I: Eq. (20); Stages II/III: an analytic stand-in (Winkler gel capsule in series with
@@ -33,7 +42,13 @@ def generate(out_dir, n, seed, conditions, points, forward, mesh, workers):
               progress=lambda p: click.echo(str(p), err=True))
     if forward == "fe":
         from ..fitting.synth_fe import generate_fe
-        paths = generate_fe(out_dir, mesh=mesh, workers=workers, **kw)
+        from pathlib import Path
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        runs_file = None if from_runs else Path(out_dir) / "fe_runs.npz"
+        paths = generate_fe(out_dir, mesh=mesh, workers=workers, box=box, runs_file=runs_file,
+                            from_runs=from_runs, solver=solver, **kw)
+    elif box or from_runs:
+        raise click.UsageError("--box and --from-runs need --forward fe")
     else:
         from ..fitting.synth import generate as gen
         paths = gen(out_dir, **kw)

@@ -81,6 +81,7 @@ def synth_curve(condition: str, index: int, *, seed: int = 0, n_approach: int = 
     k = float(rng.uniform(0.04, 0.08))
     sens = float(rng.uniform(40e-9, 80e-9))
     f_max = float(rng.uniform(3.5e-9, 4.5e-9))
+    f_max = min(f_max, float(getattr(contact, "max_force", math.inf)))   # an FE run's end
     x_far = float(rng.uniform(1.2e-6, 1.5e-6))
     cell_R = float(rng.normal(352e-9, 31e-9))
     cell_R = float(getattr(contact, "cell_radius", cell_R))   # an FE cell has its own R

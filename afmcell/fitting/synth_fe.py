@@ -40,10 +40,31 @@ def draw_cell(cond: dict, rng) -> dict:
             "R": float(rng.normal(352e-9, 31e-9))}
 
 
+#: the recovery box of ``--box`` (issue 6): inside the fit's box and the tables' ranges,
+#: with the turgor strain p R/(E_e t_e) kept below BOX_STRAIN_MAX (the envelope table ends
+#: at 0.3, the neo-Hookean sphere has no inflated equilibrium beyond about 0.48)
+BOX = {"t_c": (80e-9, 400e-9, "lin"), "N": (1e23, 1e26, "log"), "p": (3e4, 3e5, "log"),
+       "E_e": (5e7, 3e8, "log"), "R": (280e-9, 450e-9, "lin")}
+BOX_STRAIN_MAX = 0.25
+BOX_EXTRA_DEPTH = 45e-9
+
+
+def draw_box_cell(rng) -> dict:
+    """A cell drawn uniformly (log-uniformly for ``N``, ``p``, ``E_e``) in :data:`BOX`,
+    redrawn while its turgor strain exceeds :data:`BOX_STRAIN_MAX`."""
+    t_e = PARAMS["t_e"].default
+    while True:
+        cell = {k: (10 ** float(rng.uniform(math.log10(lo), math.log10(hi))) if sc == "log"
+                    else float(rng.uniform(lo, hi))) for k, (lo, hi, sc) in BOX.items()}
+        if cell["p"] * cell["R"] / (cell["E_e"] * t_e) <= BOX_STRAIN_MAX:
+            return cell
+
+
 def _spec(cond: dict, cell: dict, R_t: float, half_angle: float, mesh, solver: str):
     from ..fe.scenes import SceneSpec
-    depth = cell["t_c"] + EXTRA_DEPTH
-    return SceneSpec(geometry="sphere", t_c=cell["t_c"], R=cell["R"], p=cell["p"],
+    depth = cell["t_c"] + (BOX_EXTRA_DEPTH if "N" in cell else EXTRA_DEPTH)
+    extra = {"N": cell["N"]} if "N" in cell else {}
+    return SceneSpec(geometry="sphere", t_c=cell["t_c"], R=cell["R"], p=cell["p"], **extra,
                      E_e=cell["E_e"], c0=MEDIA[cond["medium"]].c0, R_t=R_t,
                      half_angle=half_angle, depth=depth, steps=int(math.ceil(depth / 5e-9)),
                      mesh=mesh, solver=solver, wall_limit=3600.0)
@@ -63,6 +84,16 @@ def run_fe(spec) -> dict:
             "spec": spec.as_dict(), "mesh": res.mesh, "increments": res.increments,
             "newton_iterations": res.newton_iterations, "wall_time": res.wall_time,
             "status": res.status}
+
+
+def run_fe_or_reason(spec):
+    """:func:`run_fe`, or the reason (a string) it stopped short: one failed cell of a
+    study does not stop the others."""
+    from ..errors import AfmcellError
+    try:
+        return run_fe(spec)
+    except AfmcellError as err:
+        return f"{err}"
 
 
 @dataclass
@@ -85,6 +116,12 @@ class FECurveContact:
     @property
     def cell_radius(self) -> float:
         return self.cell["R"]
+
+    @property
+    def max_force(self) -> float:
+        """The largest force a synthetic curve may reach on this run: 98 % of its last
+        force (beyond the run the curve would be extrapolated, not computed)."""
+        return 0.98 * float(self.run["force"][-1])
 
     def force(self, indentation) -> np.ndarray:
         d = np.asarray(indentation, dtype=float)
@@ -115,33 +152,103 @@ class FECurveContact:
         return d
 
 
-def _cells(conditions, n, seed):
+def _draw(cond, rng, box: bool) -> dict:
+    return draw_box_cell(rng) if box else draw_cell(cond, rng)
+
+
+def _cells(conditions, n, seed, box=False):
     out = []
     for cname in conditions:
         cond = synth.CONDITIONS[cname]
         for i in range(n):
             rng = np.random.default_rng([seed, cond["index"], i])
-            out.append((cname, i, draw_cell(cond, rng)))
+            out.append((cname, i, _draw(cond, rng, box)))
+    return out
+
+
+RUN_KEYS = ("depth", "force", "film_force")
+
+
+def save_runs(path, cells, runs) -> Path:
+    """The FE runs of a set of curves as one ``.npz`` (arrays per run, the rest as JSON):
+    the curves can then be rewritten from it (:func:`generate_fe` ``from_runs``) without the
+    FE; a failed run is kept as its reason."""
+    import json
+    arrays, meta = {}, []
+    for (cname, i, cell), run in zip(cells, runs):
+        key = f"{cname}_{i:03d}"
+        if isinstance(run, str):
+            meta.append({"key": key, "cell": cell, "failed": run})
+            continue
+        for k in RUN_KEYS:
+            arrays[f"{key}__{k}"] = np.asarray(run[k], dtype=float)
+        meta.append({"key": key, "cell": cell,
+                     **{k: run[k] for k in ("spec", "mesh", "increments", "newton_iterations",
+                                            "wall_time", "status")}})
+    path = Path(path)
+    np.savez_compressed(path, meta=json.dumps(meta, default=float), **arrays)
+    return path
+
+
+def load_runs(path) -> dict:
+    """``{(condition, index): (cell, run or reason)}`` from :func:`save_runs`."""
+    import json
+    from ..errors import InputError
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            out = {}
+            for m in meta:
+                cname, i = m["key"].rsplit("_", 1)
+                if "failed" in m:
+                    out[(cname, int(i))] = (m["cell"], m["failed"])
+                    continue
+                run = {k: np.array(z[f"{m['key']}__{k}"]) for k in RUN_KEYS}
+                run.update({k: m[k] for k in ("spec", "mesh", "increments",
+                                              "newton_iterations", "wall_time", "status")})
+                out[(cname, int(i))] = (m["cell"], run)
+    except (OSError, KeyError, ValueError) as err:
+        raise InputError(f"{path}: not an afmcell FE-runs file ({err})") from None
     return out
 
 
 def generate_fe(out_dir, *, n: int = 20, seed: int = 0, conditions=("milliq", "cacl2"),
                 mesh="coarse", solver: str = "scipy", workers: int = 1, progress=None,
-                **kw) -> list[Path]:
-    """Like :func:`afmcell.fitting.synth.generate`, Stages II/III from the FE model."""
+                box: bool = False, runs_file=None, from_runs=None, **kw) -> list[Path]:
+    """Like :func:`afmcell.fitting.synth.generate`, Stages II/III from the FE model.
+
+    ``box``: each cell drawn from :data:`BOX` (``t_c``, ``N``, ``p``, ``E_e``, ``R``; the
+    condition gives the bath, Stage I and the instrument) instead of around the condition's
+    cell: the FE-made curves of the parameter-recovery study (docs/inversion.md).
+    ``runs_file``: the FE runs are saved there (:func:`save_runs`) before any curve is
+    written; ``from_runs``: such a file, used instead of running the FE (the cells drawn must
+    match the stored ones: same seed, conditions and mode)."""
     R_t, half_angle = 20e-9, math.radians(15.0)
-    cells = _cells(conditions, n, seed)
-    specs = [_spec(synth.CONDITIONS[c], cell, R_t, half_angle, mesh, solver)
-             for c, _, cell in cells]
-    if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            runs = list(pool.map(run_fe, specs))
+    cells = _cells(conditions, n, seed, box)
+    if from_runs is not None:
+        stored = load_runs(from_runs)
+        runs = []
+        for c, i, cell in cells:
+            if (c, i) not in stored or stored[(c, i)][0] != cell:
+                raise ParameterError(f"{from_runs}: no stored FE run for {c}_{i:03d} with "
+                                     "this seed and mode")
+            runs.append(stored[(c, i)][1])
     else:
-        runs = [run_fe(s) for s in specs]
+        specs = [_spec(synth.CONDITIONS[c], cell, R_t, half_angle, mesh, solver)
+                 for c, _, cell in cells]
+        runner = run_fe_or_reason if box else run_fe
+        if workers > 1:
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                runs = list(pool.map(runner, specs))
+        else:
+            runs = [runner(s) for s in specs]
+        if runs_file:                     # the FE runs, kept before any curve is written
+            save_runs(runs_file, cells, runs)
     by_key = {(c, i): (cell, run) for (c, i, cell), run in zip(cells, runs)}
+    failed = {k: v[1] for k, v in by_key.items() if isinstance(v[1], str)}
 
     def factory(cond, rng, R_t_, half_angle_):
-        cell = draw_cell(cond, rng)               # the same draws, in the same order
+        cell = _draw(cond, rng, box)              # the same draws, in the same order
         cname = next(k for k, v in synth.CONDITIONS.items() if v is cond)
         cell0, run = by_key[(cname, factory.index)]
         assert cell == cell0
@@ -152,6 +259,10 @@ def generate_fe(out_dir, *, n: int = 20, seed: int = 0, conditions=("milliq", "c
         folder = Path(out_dir) / cname
         folder.mkdir(parents=True, exist_ok=True)
         for i in range(n):
+            if (cname, i) in failed:            # recorded, not written: no curve to make
+                if progress:
+                    progress(f"{cname}_{i:03d}: FE run failed: {failed[(cname, i)]}")
+                continue
             factory.index = i
             curve, truth, _ = synth.synth_curve(cname, i, seed=seed, contact_factory=factory,
                                                 **kw)

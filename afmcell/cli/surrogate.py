@@ -39,13 +39,28 @@ def surrogate():
               help="local worker processes")
 @click.option("--scheduler", metavar="ADDRESS", default=None,
               help="run on a Dask cluster at ADDRESS (e.g. tcp://host:8786) instead")
+@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
+              help="keep each FE run here; a rebuild re-runs only the missing points")
+@click.option("--max-failed", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True,
+              help="fraction of table points allowed to fail (their rows are NaN)")
 @click.option("--json", "as_json", is_flag=True, help="print a JSON summary on stdout")
-def build(forward_name, out, nodes, depth_nodes, method, workers, scheduler, as_json):
+def build(forward_name, out, nodes, depth_nodes, method, workers, scheduler, cache_dir,
+          max_failed, as_json):
     """Tabulate a forward model over its parameter box and write the table."""
+    import functools
+    from ..errors import ParameterError
     from ..fitting import surrogate as S
     from ..fitting.surrogate_store import get_forward_model, save
     fm = get_forward_model(forward_name).with_nodes(nodes, depth_nodes)
-    sur = S.build(fm.forward, fm.axes, fm.u_axis, reduction=fm.reduction,
+    forward = fm.forward
+    if cache_dir:
+        if not (isinstance(forward, functools.partial) and "cache" in
+                forward.func.__code__.co_varnames):
+            raise ParameterError(f"--cache: forward model {fm.name!r} has no run cache")
+        forward = functools.partial(forward, cache=str(cache_dir))
+    sur = S.build(forward, fm.axes, fm.u_axis, reduction=fm.reduction,
+                  max_failed_fraction=max_failed,
+                  chunk_size=1 if fm.name.startswith("fe") else None,   # FE runs: balance
                   base_params=fm.base_params, value=fm.value, method=method, stages=fm.stages,
                   forward_name=fm.name, forward_settings=fm.settings, workers=workers,
                   scheduler=scheduler, progress=_progress if sys.stderr.isatty() else None)

@@ -1,19 +1,22 @@
 """The Stage II/III forward model of ``afmcell fit``: the capsule in series with the envelope.
 
-- **Stage III, FE-based**: the envelope alone (sphere FE scene, ``t_c = 0``) tabulated at
-  Table 1's tip and envelope thickness (``fe-envelope-t1``,
-  :class:`~afmcell.fitting.surrogate_cell.EnvelopeStrainReduction`: force over Vella's
-  stiffness times ``t_e`` in ``s = p R/(E_e t_e)``, ``rho = R/t_e`` and ``d/t_e``), shipped as
-  package data (``afmcell/data/envelope_fe_t1.npz``, hash-checked on load).
-- **Stage II, a stand-in**: ``capsule: analytic gel model, FE table pending``. The capsule is
-  the Winkler gel bed of :mod:`afmcell.physics.forward` (strain-stiffening, capped-cone tip)
-  with ``E_c`` (at 40 % strain) and the free-swelling stretch ``lambda0`` from the gel model
-  (theory.md §2.2-2.3) for the bath ``c0`` and the chain density ``N``; the FE capsule table
-  replaces it when the capsule-on-envelope FE reaches Stage III (issue 4).
+Both halves are tables of the FE model (issue 4), shipped as package data and hash-checked
+on load:
 
-The two act in series, ``d = d_capsule(F) + d_envelope(F)`` (docs/inversion.md, the
-composition measured there on closed forms); :class:`CellModel` is a
-``model(params, depth) -> force`` callable for :func:`~afmcell.fitting.stage23.fit_stage23`.
+- **Stage II** (``fe-capsule-t1``, ``afmcell/data/capsule_fe_t1.npz``,
+  :class:`~afmcell.fitting.surrogate_cell.CapsuleFilmReduction`): the capsule on a rigid
+  sphere (sphere FE scene, envelope at 100 GPa, no turgor), force over ``(kT/v_w) t_c^2`` in
+  ``N v_w``, ``c0 v_w``, ``R_t/t_c`` and the depth over ``t_c - h_f``, up to the depth where
+  the tip meets the envelope through the FE's capsule film ``h_f`` (fe/scenes.py).
+- **Stage III** (``fe-envelope-t1``, ``afmcell/data/envelope_fe_t1.npz``,
+  :class:`~afmcell.fitting.surrogate_cell.EnvelopeStrainReduction`): the envelope alone
+  (sphere FE scene, ``t_c = 0``) at Table 1's tip and envelope thickness, force over Vella's
+  stiffness times ``t_e`` in ``s = p R/(E_e t_e)``, ``rho = R/t_e`` and ``d/t_e``.
+
+The two act in series, ``d = d_capsule(F) + d_envelope(F)``, the capsule taking no more depth
+than ``t_c - h_f`` (docs/inversion.md: the composition against full capsule-on-envelope FE
+runs); :class:`CellModel` is a ``model(params, depth) -> force`` callable for
+:func:`~afmcell.fitting.stage23.fit_stage23`.
 """
 
 from __future__ import annotations
@@ -26,87 +29,109 @@ from typing import Mapping
 import numpy as np
 
 from ..errors import ParameterError
-from ..physics.forward import winkler_force
 from .surrogate_cell import _loglog, check_envelope, force_from_series
 
-CAPSULE_LABEL = "capsule: analytic gel model, FE table pending"
+CAPSULE_LABEL = "capsule: FE table (capsule on a rigid sphere, fe-capsule-t1)"
 ENVELOPE_TABLE = "envelope_fe_t1.npz"
 ENVELOPE_FORWARD = "fe-envelope-t1"
-#: gel-model grid in log10 N for the capsule material (the issue's N box, 1e22-1e27 m^-3)
-_LOG_N = np.linspace(22.0, 27.0, 11)
+CAPSULE_TABLE = "capsule_fe_t1.npz"
+CAPSULE_FORWARD = "fe-capsule-t1"
 
 
 def envelope_table_path():
     return resources.files("afmcell").joinpath("data", ENVELOPE_TABLE)
 
 
+def capsule_table_path():
+    return resources.files("afmcell").joinpath("data", CAPSULE_TABLE)
+
+
+def _load(path_fn, forward: str, settings: dict, method: str):
+    from .surrogate_store import load
+    expect = dict(settings, interpolation="pchip through (0, 0)")
+    with resources.as_file(path_fn()) as path:
+        return load(path, expect_forward=forward, expect_settings=expect, method=method)
+
+
 @functools.lru_cache(maxsize=2)
 def load_envelope_table(method: str = "cubic"):
     """The shipped Stage III table (hash and forward settings verified)."""
-    from .surrogate_store import ENVELOPE_T1_SETTINGS, load
-    expect = dict(ENVELOPE_T1_SETTINGS, interpolation="pchip through (0, 0)")
-    with resources.as_file(envelope_table_path()) as path:
-        return load(path, expect_forward=ENVELOPE_FORWARD, expect_settings=expect,
-                    method=method)
+    from .surrogate_store import ENVELOPE_T1_SETTINGS
+    return _load(envelope_table_path, ENVELOPE_FORWARD, ENVELOPE_T1_SETTINGS, method)
 
 
-@functools.lru_cache(maxsize=8)
-def gel_material(c0: float):
-    """``(ln E_c, ln lambda0)`` cubic splines in ``log10 N`` for the bath ``c0`` [m^-3]
-    (gel model, theory.md §2.2-2.3; the same quantities as
-    :func:`~afmcell.fitting.contact_model.capsule_family`, tabulated because one gel solve
-    takes ~50 ms)."""
-    from scipy.interpolate import CubicSpline
-    from ..physics import gel as g
-    from .contact_model import EPS_REF
-    lE, ll = [], []
-    for lgN in _LOG_N:
-        gp = g.GelParams(N=10.0 ** lgN)
-        ll.append(math.log(float(np.ravel(g.free_swelling(c0, gp).lambda0)[0])))
-        lE.append(math.log(float(np.ravel(g.compress(EPS_REF, c0, gp).E_c)[0])))
-    return CubicSpline(_LOG_N, lE), CubicSpline(_LOG_N, ll)
+@functools.lru_cache(maxsize=2)
+def load_capsule_table(method: str = "cubic"):
+    """The shipped Stage II table (hash and forward settings verified)."""
+    from .surrogate_store import CAPSULE_T1_SETTINGS
+    return _load(capsule_table_path, CAPSULE_FORWARD, CAPSULE_T1_SETTINGS, method)
 
 
 class CellModel:
-    """``model(params, depth) -> force`` [N]: the gel capsule in series with the FE envelope.
+    """``model(params, depth) -> force`` [N]: the FE capsule table in series with the FE
+    envelope table.
 
-    ``params`` holds ``t_c``, ``N``, ``p``, ``E_e`` and ``R`` (others from the envelope
-    table's base parameters: ``t_e``, ``nu``); ``c0`` the bath, ``R_t``/``half_angle`` the tip
-    of the curve (the envelope table's tip is Table 1's, recorded in :meth:`describe`).
+    ``params`` holds ``t_c``, ``N``, ``p``, ``E_e`` and ``R`` (others from the tables' base
+    parameters: ``t_e``, ``nu``, ``v_w``, ``T``, the gel constants); ``c0`` the bath,
+    ``R_t``/``half_angle`` the tip of the curve. Both tables are for a 15 deg half-angle; the
+    capsule table scales exactly with ``R_t/t_c``, the envelope table is for Table 1's tip
+    (recorded in :meth:`describe`).
     """
 
-    def __init__(self, envelope=None, *, c0: float, R_t: float, half_angle: float,
-                 n: int = 400):
+    def __init__(self, envelope=None, capsule=None, *, c0: float, R_t: float,
+                 half_angle: float, n: int = 400):
         self.envelope = envelope if envelope is not None else load_envelope_table()
+        self.capsule = capsule if capsule is not None else load_capsule_table()
         self.c0, self.R_t, self.half_angle, self.n = float(c0), float(R_t), float(half_angle), n
-        self._lE, self._ll = gel_material(self.c0)
-        self.base = dict(self.envelope.base_params)
+        self.base = dict(self.capsule.base_params)
+        for k in ("E_e", "p", "t_c"):
+            self.base.pop(k, None)
+        self.base.update(self.envelope.base_params)
+        self.base.update(R_t=self.R_t, half_angle=self.half_angle, c0=self.c0)
         self.envelope_depth_max = float(self.envelope.u_axis.hi * self.base["t_e"])
         self._g_unit = np.geomspace(1e-4, 1.0, n)
-        # composition grids: 400 forces and 400 capsule depths keep the series composition
-        # within 0.25 % of an exact one (root-finding) from 1 pN up; 120 + 70 points gave 3.4 %
-        self._dc_unit = np.unique(np.concatenate([np.geomspace(1e-4, 0.5, 120),
-                                                  1.0 - np.geomspace(0.5, 1e-7, 280)]))
-
-    def material(self, N: float):
-        lg = math.log10(N)
-        if not (_LOG_N[0] - 1e-3 <= lg <= _LOG_N[-1] + 1e-3):
-            raise ParameterError(f"N = {N:g} m^-3 is outside the capsule model's range "
-                                 "1e22-1e27 m^-3")
-        lg = min(max(lg, _LOG_N[0]), _LOG_N[-1])      # a bounded optimiser's round-off
-        return math.exp(float(self._lE(lg))), math.exp(float(self._ll(lg)))
+        # the capsule's depth grid in units of t_c - h_f: dense at the start (a power law),
+        # then uniform to 1 (the table's last node is 0.99; the last 1 % linear in force)
+        self._v_unit = np.unique(np.concatenate([np.geomspace(1e-3, 0.2, 60),
+                                                 np.linspace(0.2, 1.0, 161)]))
+        cv = self.c0 * float(self.base["v_w"])
+        ax = {a.name: a for a in self.capsule.axes}["cv"]
+        if not (ax.lo * (1 - 1e-9) <= cv <= ax.hi * (1 + 1e-9)):
+            raise ParameterError(f"the bath c0 v_w = {cv:.3g} is outside the capsule table's "
+                                 f"range [{ax.lo:g}, {ax.hi:g}] (Milli-Q to 1 M)")
 
     def capsule_curve(self, params: Mapping):
-        """The capsule's (depth, force) on a grid dense toward its dry-state limit."""
-        t_c = float(params["t_c"])
-        E_c, lam0 = self.material(float(params["N"]))
-        em = 1.0 - 1.0 / lam0
-        dmax = em * t_c
-        d_c = dmax * self._dc_unit
-        F = winkler_force(d_c, t_c=t_c, E_c=E_c, eps_max=em, R_t=self.R_t,
-                          half_angle=self.half_angle)
+        """The capsule's (depth, force) from the FE table, and its largest depth
+        ``t_c - h_f`` (the tip meets the envelope through the film)."""
+        p = {**self.base, **params}
+        try:
+            coords, _, ds = self.capsule.reduction.reduce(p)
+            p = self._onto_edge(p, coords)
+            coords, _, ds = self.capsule.reduction.reduce(p)
+            self.capsule.coords_t(coords)
+        except ParameterError as err:
+            raise ParameterError(f"t_c = {float(p['t_c']):.4g} m, N = {float(p['N']):.4g} "
+                                 f"m^-3 with a {self.R_t * 1e9:.3g} nm tip: outside the "
+                                 f"capsule table ({err})") from None
+        d_c = self._v_unit * ds
+        F = np.asarray(self.capsule.force(p, d_c), dtype=float)
         keep = (F > 0) & np.isfinite(F)
-        return d_c[keep], F[keep], dmax
+        return d_c[keep], F[keep], ds
+
+    def _onto_edge(self, p: dict, coords: Mapping) -> dict:
+        """``N`` and ``t_c`` pulled back onto the capsule table's edge when a finite-difference
+        step lands within 1 % beyond it (a fit's Jacobian at the bound of its box)."""
+        out = dict(p)
+        for a in self.capsule.axes:
+            v = float(coords[a.name])
+            edge = a.lo if v < a.lo else a.hi if v > a.hi else None
+            if edge is None or abs(v / edge - 1) > 1e-2:
+                continue
+            if a.name == "Nv":
+                out["N"] = edge / float(p["v_w"])
+            elif a.name == "rt":
+                out["t_c"] = float(p["R_t"]) / edge
+        return out
 
     @property
     def s_max(self) -> float:
@@ -115,10 +140,10 @@ class CellModel:
 
     def _clamped(self, params: Mapping) -> dict:
         """Parameters with ``p`` pulled back onto the table's edge when a finite-difference
-        step lands within 0.2 % beyond it (a fit's Jacobian at the edge)."""
+        step lands within 1 % beyond it (a fit's Jacobian at the edge)."""
         p = {**self.base, **params}
         p_max = self.s_max * float(p["E_e"]) * float(p["t_e"]) / float(p["R"])
-        if p_max < float(p["p"]) <= p_max * 1.002:
+        if p_max < float(p["p"]) <= p_max * 1.01:
             p["p"] = p_max
         return p
 
@@ -147,10 +172,11 @@ class CellModel:
 
     def describe(self) -> dict:
         env = self.envelope
+        cap = self.capsule
         return {"capsule": CAPSULE_LABEL,
-                "capsule_model": "Winkler gel bed, sigma = E_c eps/(1-eps/eps_max)^3, "
-                                 "E_c(N, c0) at 40 % strain and lambda0(N, c0) from the gel "
-                                 "model (afmcell.physics.forward / gel)",
+                "capsule_model": f"FE table {cap.meta.get('forward')} (capsule on a rigid "
+                                 f"sphere, R = {cap.base_params.get('R', 0) * 1e9:.0f} nm), "
+                                 f"sha256 {str(cap.meta.get('sha256'))[:16]}",
                 "envelope": f"FE table {env.meta.get('forward')} (sphere scene, t_c = 0), "
                             f"sha256 {str(env.meta.get('sha256'))[:16]}",
                 "envelope_fixed": {k: env.base_params.get(k) for k in
@@ -158,3 +184,90 @@ class CellModel:
                 "envelope_depth_max": self.envelope_depth_max,
                 "composition": "series: d = d_capsule(F) + d_envelope(F)",
                 "c0": self.c0, "R_t": self.R_t, "half_angle": self.half_angle}
+
+
+def composition_errors(run: Mapping, cell: Mapping, c0: float, *, R_t: float = 20e-9,
+                       half_angle: float = math.radians(15.0), min_force: float = 1e-12,
+                       onset_margin: float = 3e-9, model: "CellModel | None" = None) -> dict:
+    """The cell model against one full capsule-on-envelope FE run (its path ``depth``,
+    ``force``, ``film_force``; ``cell``: ``t_c``, ``N``, ``p``, ``E_e``, ``R``).
+
+    Relative force error per stage: Stage II before the film contact (the FE's II -> III
+    onset) less ``onset_margin``, where the force exceeds ``min_force``; Stage III from the
+    onset plus ``onset_margin``; and the onset itself (the depth at which the model's force
+    first reaches the FE's force at the onset). Median and worst per stage."""
+    m = model or CellModel(c0=c0, R_t=R_t, half_angle=half_angle)
+    d = np.asarray(run["depth"], dtype=float)
+    f = np.asarray(run["force"], dtype=float)
+    film = np.asarray(run["film_force"], dtype=float)
+    on = np.nonzero(film > 0)[0]
+    d_on = float(d[on[0]]) if on.size else math.inf
+    prm = {k: float(cell[k]) for k in ("t_c", "N", "p", "E_e", "R")}
+    fm = m(prm, d)
+    rel = np.abs(fm / np.maximum(f, 1e-300) - 1)
+    out = {"onset_fe": d_on if on.size else None}
+    for name, sel in (("II", (d < d_on - onset_margin) & (f > min_force)),
+                      ("III", d > d_on + onset_margin)):
+        out[name] = ({"median": float(np.median(rel[sel])), "worst": float(np.max(rel[sel])),
+                      "n": int(sel.sum())} if sel.any() else None)
+    if on.size:
+        f_on = float(f[on[0]])
+        k = int(np.argmax(fm >= f_on)) if np.any(fm >= f_on) else None
+        out["onset_model"] = float(d[k]) if k is not None else None
+    return out
+
+
+class _CapsuleOnSpring:
+    """The FE capsule (table) in series with a linear envelope spring ``k_e``: the contact
+    model of :class:`CapsuleFEFamily` (``force(indentation)``, ``stage3_onset()``)."""
+
+    def __init__(self, family: "CapsuleFEFamily", t_c: float, k_e: float):
+        self.family, self.t_c, self.k_e = family, float(t_c), float(k_e)
+        prm = {"t_c": self.t_c, "N": family.N}
+        self._dc, self._fc, self._dmax = family.model.capsule_curve(prm)
+
+    def force(self, indentation) -> np.ndarray:
+        d = np.asarray(indentation, dtype=float)
+        lf_c, ld_c = np.log(self._fc), np.log(self._dc)
+        f_hi = max(float(self._fc[-1]), 1e-12) * 1e6 + self.k_e * float(np.max(d, initial=0))
+        lF = np.linspace(lf_c[0], math.log(f_hi), 600)
+        d_cap = np.where(lF > lf_c[-1], self._dmax, np.exp(_loglog(lF, lf_c, ld_c)))
+        return force_from_series(d, lF, d_cap + np.exp(lF) / self.k_e)
+
+    def stage3_onset(self) -> float:
+        return self._dmax
+
+    def describe(self) -> dict:
+        return {"t_c": self.t_c, "k_e": self.k_e, **self.family.describe()}
+
+
+class CapsuleFEFamily:
+    """Model-based contact family (fitting/_model_contact.py) from the FE capsule table: the
+    capsule at a fixed chain density ``N`` (Table 1's unless given) in the bath, in series with
+    an envelope spring; ``t_c`` and ``k_e`` free. ``scaled(f)`` scales the capsule's force by
+    about ``f`` (``N`` by ``f^(1/1.2)``: the force grows about as ``N^1.2``), the sensitivity
+    check of the contact to the capsule material."""
+
+    name = "capsule-fe"
+    free = ("t_c", "k_e")
+
+    def __init__(self, c0: float, R_t: float, half_angle: float, N: float | None = None,
+                 source: str = ""):
+        from ..params import PARAMS
+        self.c0, self.R_t, self.half_angle = float(c0), float(R_t), float(half_angle)
+        self.N = float(N if N is not None else PARAMS["N"].default)
+        self.source = source
+        self.model = CellModel(c0=self.c0, R_t=self.R_t, half_angle=self.half_angle)
+
+    def make(self, *, t_c: float, k_e: float) -> _CapsuleOnSpring:
+        return _CapsuleOnSpring(self, t_c, k_e)
+
+    def scaled(self, factor: float) -> "CapsuleFEFamily":
+        return CapsuleFEFamily(self.c0, self.R_t, self.half_angle,
+                               self.N * float(factor) ** (1.0 / 1.2), self.source)
+
+    def describe(self) -> dict:
+        return {"family": self.name, "N": self.N, "c0": self.c0, "R_t": self.R_t,
+                "half_angle": self.half_angle, "source": self.source,
+                "equation": "FE capsule table (fe-capsule-t1) in series with an envelope "
+                            "spring", "free": list(self.free)}

@@ -27,13 +27,20 @@ FE_SETTINGS = {"geometry": "sphere", "mesh": "coarse", "steps": 40, "solver": "a
 
 
 def fe_forward(params: Mapping, depth, *, geometry: str = "sphere", mesh="coarse",
-               steps: int = 40, solver: str = "auto", wall_limit: float = 300.0) -> np.ndarray:
+               steps: int = 40, solver: str = "auto", wall_limit: float = 300.0,
+               cache: str | None = None, retry: tuple = ()) -> np.ndarray:
     """The FE forward model through the scene API of ``afmcell.fe.scenes`` (issue 4):
     ``SceneSpec(**params, depth=max(depth), steps=..., mesh=...)`` and ``simulate(spec)``;
     the curve (depths ``max(depth) k/steps``) is continued through (0, 0) and interpolated
     monotonically (PCHIP) onto ``depth``. A run that stops early raises
     :class:`~afmcell.errors.ConvergenceError` (recorded as a failed table point).
     Module-level, so that a ``functools.partial`` of it pickles for process pools and Dask.
+
+    ``cache``: a directory where each run's curve is kept under the hash of its scene (a
+    long table build that is stopped or loses a point re-runs only what is missing; a failed
+    run is cached with its reason and raised again). ``retry``: scene changes tried in order
+    after a run that stops short (e.g. ``({"rezone_every": 5e-8}, {"mesh": "default"})``);
+    the first that reaches the depth is used, the last failure is raised.
     """
     from scipy.interpolate import PchipInterpolator
     scenes = _fe_scenes()
@@ -44,13 +51,51 @@ def fe_forward(params: Mapping, depth, *, geometry: str = "sphere", mesh="coarse
             k not in ("geometry", "mesh", "solver", "depth", "steps", "wall_limit")}
     spec = scenes.SceneSpec(**phys, geometry=geometry, depth=dmax, steps=int(steps), mesh=mesh,
                             solver=solver, wall_limit=float(wall_limit))
+    for change in (None, *retry):
+        try:
+            dd, ff = _cached_run(scenes, spec if change is None else spec.with_(**change), cache)
+            break
+        except ConvergenceError:
+            if change is (retry[-1] if retry else None):
+                raise
+    return PchipInterpolator(dd, ff)(depth)
+
+
+def _spec_key(spec) -> str:
+    """Hash of a scene (solver and limits left out), floats to 10 significant digits: the
+    same table node computed on two axes (``10**linspace``) differs in the last bit."""
+    import hashlib
+    import json
+    d = {k: (float(f"{v:.10g}") if isinstance(v, float) else v)
+         for k, v in (spec.as_dict() if hasattr(spec, "as_dict") else spec).items()
+         if k not in ("solver", "wall_limit", "cpu_limit", "extra")}
+    return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:24]
+
+
+def _cached_run(scenes, spec, cache: str | None):
+    """``(depth, force)`` of one FE run continued through (0, 0), from ``cache`` if there."""
+    import os
+    path = os.path.join(cache, _spec_key(spec) + ".npz") if cache else None
+    if path and os.path.exists(path):
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["status"]) != "ok":
+                raise ConvergenceError(str(z["reason"]), reason=str(z["status"]))
+            return np.array(z["depth"]), np.array(z["force"])
     res = scenes.simulate(spec, keep_u=False)
-    if res.status != "ok" or res.depth_reached < dmax * (1 - 1e-9):
-        raise ConvergenceError(f"FE run stopped at depth {res.depth_reached:.4g} m of "
-                               f"{dmax:.4g} m: {res.status}", reason=str(res.status))
     dd = np.concatenate([[0.0], np.asarray(res.depth, dtype=float)])
     ff = np.concatenate([[0.0], np.asarray(res.force, dtype=float)])
-    return PchipInterpolator(dd, ff)(depth)
+    ok = res.status == "ok" and res.depth_reached >= spec.depth * (1 - 1e-9)
+    reason = (f"FE run stopped at depth {res.depth_reached:.4g} m of {spec.depth:.4g} m: "
+              f"{res.status}")
+    if path:
+        os.makedirs(cache, exist_ok=True)
+        tmp = path + f".{os.getpid()}.tmp.npz"
+        np.savez(tmp, depth=dd, force=ff, status="ok" if ok else str(res.status),
+                 reason=reason, spec=str(spec.as_dict()))
+        os.replace(tmp, path)
+    if not ok:
+        raise ConvergenceError(reason, reason=str(res.status))
+    return dd, ff
 
 
 def fe_capsule_depth(params: Mapping, force, *, depth_fraction: float = 0.99,
@@ -171,6 +216,44 @@ class CapsuleDepthReduction(CapsuleReduction):
     def settings(self) -> dict:
         return dict(super().settings(), name=self.name, abscissa="F / (kT/v_w t_c^2)",
                     value="d / t_c")
+
+
+class CapsuleFilmReduction(Reduction):
+    """Stage II at a fixed tip: the capsule on a rigid (very stiff) sphere, up to the film.
+
+    As :class:`CapsuleReduction` (``F = (kT/v_w) t_c^2 phi``, coordinates ``N v_w``,
+    ``c0 v_w`` and ``R_t/t_c``), with the depth scaled by ``t_c - h_f``: the depth at which the
+    tip meets the envelope through the FE's capsule film ``h_f = min(4 nm, t_c/10)``
+    (fe/scenes.py, the Stage II -> III onset of the FE). The cell radius is the base's
+    (Table 1's 350 nm; 200 vs 800 nm moves the Stage II force by -3 / +2.5 % at the CaCl2
+    cell, docs/inversion.md).
+    """
+
+    name = "capsule-film"
+
+    def __init__(self):
+        super().__init__(("Nv", "cv", "rt"), depth_scale="t_c - h_f")
+
+    @staticmethod
+    def film(t_c: float) -> float:
+        return min(_fe_scenes().DEFAULT_FILM, 0.1 * t_c)
+
+    def reduce(self, params: Mapping):
+        vw, tc = float(params["v_w"]), float(params["t_c"])
+        coords = {"Nv": float(params["N"]) * vw, "cv": float(params["c0"]) * vw,
+                  "rt": float(params["R_t"]) / tc}
+        return coords, K_B * float(params["T"]) / vw * tc * tc, tc - self.film(tc)
+
+    def expand(self, coords: Mapping, base: Mapping) -> dict:
+        out = dict(base)
+        vw = float(base["v_w"])
+        out.update({"N": float(coords["Nv"]) / vw, "c0": float(coords["cv"]) / vw,
+                    "t_c": float(base["R_t"]) / float(coords["rt"])})
+        return out
+
+    def settings(self) -> dict:
+        return {"name": self.name, "coords": list(self.coords), "depth_scale": "t_c - h_f",
+                "film": "h_f = min(4 nm, t_c / 10)", "force_scale": "kT/v_w * t_c^2"}
 
 
 def _shell():

@@ -144,6 +144,7 @@ REDUCTIONS: dict[str, Callable[[Mapping], Reduction]] = {
     "capsule-depth": lambda s: cell.CapsuleDepthReduction(curvature=s.get("curvature", True)),
     "envelope": lambda s: cell.EnvelopeReduction(),
     "envelope-strain": lambda s: cell.EnvelopeStrainReduction(),
+    "capsule-film": lambda s: cell.CapsuleFilmReduction(),
 }
 
 
@@ -279,18 +280,50 @@ def _fe_envelope_t1() -> ForwardModel:
             Axis("rho", 200.0 / 26.0, 800.0 / 26.0, 6, "log"))
     u = Axis.graded("u", np.concatenate([np.geomspace(0.05, 0.25, 6)[:-1],
                                          np.linspace(0.25, 5.0, 39)]), "log")
-    return ForwardModel("fe-envelope-t1", "Stage III table at Table 1's tip and envelope "
-                        "thickness: the pressurised envelope alone (sphere FE scene, t_c = 0) "
-                        "in w = sqrt(p R/(E_e t_e)), rho = R/t_e",
-                        functools.partial(cell.fe_forward, **ENVELOPE_T1_SETTINGS),
-                        cell.EnvelopeStrainReduction(), axes, u, base_params=base,
-                        value="log", stages={"III": (0.0, math.inf)},
-                        settings=dict(ENVELOPE_T1_SETTINGS, interpolation="pchip through (0, 0)"))
+    return _fe_table("fe-envelope-t1", "Stage III table at Table 1's tip and envelope "
+                     "thickness: the pressurised envelope alone (sphere FE scene, t_c = 0) "
+                     "in w = sqrt(p R/(E_e t_e)), rho = R/t_e", ENVELOPE_T1_SETTINGS,
+                     cell.EnvelopeStrainReduction(), axes, u, base, "III")
+
+
+def _fe_table(name, description, settings, reduction, axes, u, base, stage) -> ForwardModel:
+    """A shipped FE table's forward model: ``fe_forward`` with ``settings``, log values."""
+    return ForwardModel(name, description, functools.partial(cell.fe_forward, **settings),
+                        reduction, axes, u, base_params=base, value="log",
+                        stages={stage: (0.0, math.inf)},
+                        settings=dict(settings, interpolation="pchip through (0, 0)"))
+
+
+#: the shipped Stage II table (afmcell/data/capsule_fe_t1.npz): Table 1 tip, the capsule on a
+#: Table 1-sized sphere whose envelope is made rigid (E_e = 100 GPa: under 10 nN it deflects
+#: by 0.02 nm) and unpressurised; a run that stalls is redone with rezoning every 40 nm, then
+#: on the 8 nm capsule mesh (1 of the first 55 points stalled: N = 1e24 m^-3 in 86 mM at 262 nm)
+CAPSULE_T1_SETTINGS = {"geometry": "sphere", "mesh": "coarse", "steps": 40, "solver": "auto",
+                       "wall_limit": 600.0,
+                       "retry": [{"rezone_every": 4e-8}, {"mesh": "default"}]}
+
+
+def _fe_capsule_t1() -> ForwardModel:
+    cell._fe_scenes()
+    from ..params import defaults
+    base = dict(defaults("T", "v_w", "chi", "z0", "C0", "half_angle", "R_t", "R", "t_e", "nu"),
+                E_e=1e11, p=0.0, t_c=152e-9)
+    # N = 1e22, 1e23, 3.3e23, 1e24 m^-3 (v_w = 3e-29): the FE of a 1e21 gel in Milli-Q (swollen
+    # ~40x) stops within 10-40 nm on every mesh; 1e25 runs take 5-10 min each
+    axes = (Axis.graded("Nv", [3e-7, 3e-6, 1e-5, 3e-5], "log"),
+            Axis("cv", 1e-6, 1.8e-2, 5, "log"),
+            Axis("rt", 20e-9 / 600e-9, 20e-9 / 50e-9, 4, "log"))
+    u = Axis.graded("v", np.concatenate([np.geomspace(0.025, 0.2, 6)[:-1],
+                                         np.linspace(0.2, 0.99, 30)]), "log")
+    return _fe_table("fe-capsule-t1", "Stage II table at Table 1's tip: the capsule on a "
+                     "rigid sphere (sphere FE scene, E_e = 100 GPa, p = 0) up to the film, "
+                     "in N v_w, c0 v_w, R_t/t_c", CAPSULE_T1_SETTINGS,
+                     cell.CapsuleFilmReduction(), axes, u, base, "II")
 
 
 FORWARD_MODELS: dict[str, Callable[[], ForwardModel]] = {
     "fe": _fe, "fe-capsule": _fe_capsule, "fe-envelope": _fe_envelope,
-    "fe-envelope-t1": _fe_envelope_t1,
+    "fe-envelope-t1": _fe_envelope_t1, "fe-capsule-t1": _fe_capsule_t1,
     "test-closed-form": _test_closed_form}
 
 

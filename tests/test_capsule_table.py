@@ -1,0 +1,157 @@
+"""The shipped Stage II table (fe-capsule-t1): the capsule on a rigid sphere, from the FE.
+
+- its metadata (forward model, settings, box, no failed points) and hash check;
+- the dimensional reduction (round trip; the depth scale is ``t_c - h_f``, the FE film);
+- the table against fresh FE runs at held-out points between the nodes of every axis (one
+  fast point; more with -m slow);
+- the part the reduction leaves out, the cell radius, measured against the FE (R 200 vs
+  800 nm: within the stated 3 %);
+- the cell model refuses a point outside the table instead of extrapolating.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from afmcell.errors import InputError, ParameterError
+from afmcell.fitting import surrogate_cell as cell
+from afmcell.fitting.cell_model import CellModel, capsule_table_path, load_capsule_table
+from afmcell.fitting.surrogate_store import CAPSULE_T1_SETTINGS
+from afmcell.params import MEDIA
+
+HALF = math.radians(15.0)
+#: measured (docs/inversion.md, "The Stage II table"): worst relative error of the table
+#: against fresh FE runs at held-out points, over v = d/(t_c - h_f) in [0.05, 0.99]
+TABLE_TOL = 0.03
+
+
+def _fe(params, depth):
+    return cell.fe_forward(params, depth, **CAPSULE_T1_SETTINGS)
+
+
+def test_capsule_table_is_shipped_with_its_metadata():
+    cap = load_capsule_table()
+    m = cap.meta
+    assert m["forward"] == "fe-capsule-t1"
+    assert m["forward_settings"]["geometry"] == "sphere" and m["forward_settings"]["mesh"] == "coarse"
+    assert m["build"]["n_failed"] == 0 and not np.any(np.isnan(cap.table))
+    assert m["afmcell_version"] and m["sha256"] and m["created"]
+    assert [a.name for a in cap.axes] == ["Nv", "cv", "rt"]
+    assert cap.base_params["E_e"] == 1e11 and cap.base_params["p"] == 0.0
+    # the box of issue 6 (N 1e22-1e24 m^-3, not to 1e27: docs/inversion.md), Milli-Q to 1 M,
+    # t_c 50-600 nm with a 20 nm tip
+    vw = cap.base_params["v_w"]
+    lo, hi = (cap.axes[0].lo / vw, cap.axes[0].hi / vw)
+    assert lo == pytest.approx(1e22) and hi == pytest.approx(1e24)
+    assert cap.axes[1].hi / vw == pytest.approx(6.02214076e26, rel=5e-3)      # 1 M
+    assert 20e-9 / cap.axes[2].hi == pytest.approx(50e-9) and \
+        20e-9 / cap.axes[2].lo == pytest.approx(600e-9)
+
+
+def test_an_edited_table_is_refused(tmp_path):
+    from afmcell.fitting.surrogate_store import load
+    import json
+    with np.load(capsule_table_path(), allow_pickle=False) as z:
+        table, meta = np.array(z["table"]), str(z["meta"])
+    table[0, 0, 0, 5] += 1e-3
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, table=table, meta=meta)
+    with pytest.raises(InputError, match="hash"):
+        load(bad)
+    assert json.loads(meta)["forward"] == "fe-capsule-t1"
+
+
+def test_reduction_round_trip_and_film_depth_scale():
+    red = cell.CapsuleFilmReduction()
+    base = load_capsule_table().base_params
+    p = red.expand({"Nv": 3e-5, "cv": 2e-3, "rt": 0.2}, base)
+    assert p["t_c"] == pytest.approx(100e-9) and p["N"] == pytest.approx(1e24)
+    z, fs, ds = red.reduce(p)
+    assert z == pytest.approx({"Nv": 3e-5, "cv": 2e-3, "rt": 0.2})
+    assert ds == pytest.approx(100e-9 - 4e-9)                  # t_c - h_f, h_f = 4 nm
+    from afmcell.params import K_B
+    assert fs == pytest.approx(K_B * 298.0 / 3e-29 * 1e-14, rel=1e-12)      # kT/v_w t_c^2
+    thin = red.expand({"Nv": 3e-5, "cv": 2e-3, "rt": 0.4}, base)   # t_c = 50 nm
+    assert red.reduce(thin)[2] == pytest.approx(50e-9 - 4e-9)
+
+
+def _table_error(Nv, cv, rt, R=None):
+    cap = load_capsule_table()
+    p = cap.reduction.expand({"Nv": Nv, "cv": cv, "rt": rt}, cap.base_params)
+    if R is not None:
+        p["R"] = R
+    d, v = cap.check_depths(p)
+    sel = v >= 0.05
+    d = d[sel]
+    f_fe = _fe(p, d)
+    return float(np.max(np.abs(cap.force(p, d) / f_fe - 1)))
+
+
+def test_table_matches_fresh_fe_at_a_held_out_point():
+    # between the nodes of all three axes (Nv nodes 1e22, 1e23, 3.3e23, 1e24 m^-3 x v_w; cv
+    # 1.1 decades apart; rt 0.36 decades): N = 1.8e23, c0 v_w = 4e-4, t_c = 150 nm
+    assert _table_error(5.5e-6, 4e-4, 20.0 / 150.0) < TABLE_TOL
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("Nv,cv,rt", [(1e-6, 3e-6, 0.3), (1e-5, 5e-3, 0.06),
+                                      (5e-7, 5e-5, 0.15)])
+def test_table_matches_fresh_fe_slow(Nv, cv, rt):
+    assert _table_error(Nv, cv, rt) < TABLE_TOL
+
+
+@pytest.mark.slow
+def test_cell_radius_moves_stage2_by_a_few_percent():
+    """The table is for R = 350 nm; the FE at 200 and 800 nm (CaCl2, Table 1 N, 152 nm)
+    differs from it by the stated -3 / +2.5 %, not more."""
+    for R in (200e-9, 800e-9):
+        assert _table_error(2.6e23 * 3e-29, MEDIA["cacl2"].c0 * 3e-29, 20 / 152, R=R) < 0.04
+
+
+def test_cell_model_refuses_points_outside_the_table():
+    model = CellModel(c0=MEDIA["cacl2"].c0, R_t=20e-9, half_angle=HALF)
+    d = np.linspace(1e-9, 300e-9, 50)
+    with pytest.raises(ParameterError, match="capsule table"):
+        model({"t_c": 700e-9, "N": 1e24, "p": 8e4, "E_e": 1e8, "R": 350e-9}, d)
+    with pytest.raises(ParameterError, match="capsule table"):
+        model({"t_c": 200e-9, "N": 1e26, "p": 8e4, "E_e": 1e8, "R": 350e-9}, d)
+    with pytest.raises(ParameterError, match="bath"):
+        CellModel(c0=1e28, R_t=20e-9, half_angle=HALF)
+
+
+def test_cell_model_stage2_is_the_capsule_table():
+    """Before the tip meets the envelope the cell model's force is the capsule's (the
+    envelope, at pN, adds < 0.1 nm); the capsule takes no more depth than t_c - h_f."""
+    model = CellModel(c0=MEDIA["cacl2"].c0, R_t=20e-9, half_angle=HALF)
+    prm = {"t_c": 152e-9, "N": 2.6e23, "p": 8e4, "E_e": 1.15e8, "R": 350e-9}
+    dc, Fc, dmax = model.capsule_curve(prm)
+    assert dmax == pytest.approx(148e-9)
+    d = np.linspace(20e-9, 140e-9, 13)
+    F = model(prm, d)
+    Fcap = np.interp(d, dc, Fc)
+    assert np.max(np.abs(F / Fcap - 1)) < 0.01
+    # Stage III: beyond t_c - h_f the force rises at the envelope's stiffness (0.1-0.5 N/m)
+    F3 = model(prm, np.array([dmax + 10e-9, dmax + 20e-9]))
+    k = (F3[1] - F3[0]) / 10e-9
+    assert 0.1 < k < 0.6
+
+
+def test_fe_capsule_family_for_the_model_contact():
+    """capsule-fe (the model-based contact's default family): the FE capsule at Table 1's N
+    in series with a spring k_e; onset at t_c - h_f, slope k_e beyond it; scaled(f) scales the
+    Stage II force by about f."""
+    from afmcell.fitting.cell_model import CapsuleFEFamily
+    fam = CapsuleFEFamily(MEDIA["cacl2"].c0, 20e-9, HALF)
+    m = fam.make(t_c=152e-9, k_e=0.08)
+    assert m.stage3_onset() == pytest.approx(148e-9)
+    d = np.linspace(1e-9, 200e-9, 400)
+    F = m.force(d)
+    assert np.all(np.diff(F) > 0)
+    k = (m.force(np.array([190e-9]))[0] - m.force(np.array([170e-9]))[0]) / 20e-9
+    assert k == pytest.approx(0.08, rel=0.02)
+    f2 = fam.scaled(2.0).make(t_c=152e-9, k_e=0.08).force(np.array([100e-9]))[0]
+    assert 1.6 < f2 / m.force(np.array([100e-9]))[0] < 2.5
+    assert fam.describe()["family"] == "capsule-fe"

@@ -1,3 +1,4 @@
+import functools
 import os
 import pathlib
 import tempfile
@@ -9,6 +10,17 @@ os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(tempfile.gettempdir(), "af
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SAMPLE_CURVES = ROOT / "sample_curves"
+
+
+@functools.lru_cache(maxsize=1)
+def analytic_curves() -> pathlib.Path:
+    """The analytic stand-in's 40 curves (``afmcell generate -n 20 --seed 0``, the bundled set
+    before the FE-made one; 5 s), in a temporary folder, once per session: the tests of the
+    curve pipeline (issue 2) that were written against it run on it."""
+    from afmcell.fitting.synth import generate
+    out = pathlib.Path(tempfile.mkdtemp(prefix="afmcell-analytic-"))
+    generate(out, n=20, seed=0)
+    return out
 
 
 def _real_curves_dir():

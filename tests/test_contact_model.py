@@ -18,6 +18,8 @@ from afmcell.physics.gel import GelParams
 
 ALPHA = math.radians(15.0)
 FAM = CapsuleFamily(E_c=387.1, lambda0=8.300, R_t=20e-9, half_angle=ALPHA, source="test")
+#: these tests run on the analytic stand-in's curves: its own capsule family locates them
+WINKLER = FitSettings(model_contact_family="capsule-winkler")
 
 
 def _data(t_c=150e-9, k_e=0.08, x_c=40e-9, noise=0.0, k_spring=None, seed=0, E_c=387.1,
@@ -118,7 +120,7 @@ def _true_contact(result, truth):
 
 def test_pipeline_model_contact_and_json(cacl2_curve):
     curve, truth, _ = cacl2_curve
-    r = fit_curve(curve)
+    r = fit_curve(curve, WINKLER)
     assert r.quality["contact_method"] == "model" and r.quality["contact_resolved"]
     assert abs(_true_contact(r, truth)) < 10e-9
     assert r.stage("II").start == 0.0 and r.stage("II").start_method == "model"
@@ -135,7 +137,7 @@ def test_pipeline_model_contact_and_json(cacl2_curve):
 def test_pipeline_without_the_bath_keeps_the_flagged_onset(cacl2_curve):
     curve, truth, _ = cacl2_curve
     c2 = replace(curve, metadata=replace(curve.metadata, medium=None))
-    r = fit_curve(c2, FitSettings(debye_length=MEDIA["cacl2"].debye_length))
+    r = fit_curve(c2, replace(WINKLER, debye_length=MEDIA["cacl2"].debye_length))
     assert r.quality["contact_method"] == "force-threshold"
     assert not r.quality["contact_resolved"]
     assert any("the bath is unknown" in w for w in r.warnings)
@@ -162,7 +164,7 @@ def test_plugged_in_family_is_used(cacl2_curve):
                                                        name="test-stiff"))
     try:
         good = fit_curve(curve, FitSettings(model_contact_family="test-stiff"))
-        default = fit_curve(curve)
+        default = fit_curve(curve, WINKLER)
     finally:
         _model_contact.FAMILIES.pop("test-stiff")
     assert good.quality["model_contact"]["family"]["family"] == "test-stiff"
@@ -185,9 +187,11 @@ def test_plugged_in_family_is_used(cacl2_curve):
 
 def test_cli_reports_the_contact_method(capsys):
     from test_fit_cli import run
-    from conftest import SAMPLE_CURVES
-    path = SAMPLE_CURVES / "cacl2" / "cacl2_002.csv"
-    code, out, err = run(capsys, "fit", "--json", "--no-plot", path)
+    from conftest import analytic_curves
+    path = analytic_curves() / "cacl2" / "cacl2_002.csv"
+    s = path.parent / "winkler.toml"
+    s.write_text('model_contact_family = "capsule-winkler"\n')
+    code, out, err = run(capsys, "fit", "--json", "--no-plot", "--settings", s, path)
     assert code == 0, err
     d = json.loads(out)
     assert d["quality"]["contact_method"] == "model"
@@ -211,10 +215,10 @@ def test_milliq_cross_check_against_the_double_layer_contact():
     from afmcell.fitting.synth import load_truth
     from afmcell.io.readers import iter_curves
     from afmcell.preprocess.segment import SegmentOptions, segment
-    from conftest import SAMPLE_CURVES
+    from conftest import analytic_curves
     fam = capsule_family(MEDIA["milliq"].c0, R_t=20e-9, half_angle=ALPHA, medium="milliq")
     errs, ses = [], []
-    for p in sorted((SAMPLE_CURVES / "milliq").glob("*.csv")):
+    for p in sorted((analytic_curves() / "milliq").glob("*.csv")):
         t = load_truth(p)
         curve = next(iter_curves(p))
         prep = _prep.preprocess(curve, FitSettings())
@@ -263,7 +267,7 @@ def test_stage_II_restored_when_the_onset_lay_in_stage_III(cacl2_curve, monkeypa
         return replace(seg, stages=st)
     monkeypatch.setattr(pipeline, "segment", no_stage2)
     curve, truth, _ = cacl2_curve
-    r = fit_curve(curve)
+    r = fit_curve(curve, WINKLER)
     assert r.quality["contact_method"] == "model"
     s2, s3 = r.stage("II"), r.stage("III")
     assert s2.present and s2.start == 0.0 and s2.end == s3.start < -100e-9
@@ -274,12 +278,12 @@ def test_stage_II_restored_when_the_onset_lay_in_stage_III(cacl2_curve, monkeypa
 def test_bench_model_contact():
     """Time of the model-based contact per CaCl2 sample curve (opt-in: pytest -m bench -s)."""
     import time
-    from conftest import SAMPLE_CURVES
+    from conftest import analytic_curves
     from afmcell.io.readers import read_curves
-    curves = [read_curves(p)[0] for p in sorted((SAMPLE_CURVES / "cacl2").glob("*.csv"))]
+    curves = [read_curves(p)[0] for p in sorted((analytic_curves() / "cacl2").glob("*.csv"))]
     out = {}
     for on in (False, True):
-        st = FitSettings(model_contact=on)
+        st = replace(WINKLER, model_contact=on)
         t0 = time.perf_counter()
         for c in curves:
             fit_curve(c, st)

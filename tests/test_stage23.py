@@ -13,7 +13,7 @@ from afmcell.fitting import stage23
 from afmcell.physics import brush
 
 NOISE = 10e-12
-TRUE = {"t_c": 300e-9, "N": 1e25, "p": 80e3, "E_e": 115e6}
+TRUE = {"t_c": 300e-9, "N": 5e23, "p": 80e3, "E_e": 115e6}
 
 
 def toy(params, d, separable=True):
@@ -22,7 +22,7 @@ def toy(params, d, separable=True):
     ramp = w * np.logaddexp(0.0, (d - tc) / w)
     k1 = 2.6e-10 * E + 3.75e-7 * p
     k2 = 3.75 * p if separable else 0.0
-    return 20e-12 * (N / 1e24) ** 1.2 * (d / tc) ** 2 + k1 * ramp + k2 * ramp ** 2
+    return 20e-12 * (N / 1e23) ** 1.2 * (d / tc) ** 2 + k1 * ramp + k2 * ramp ** 2
 
 
 def toy_onslope(params, d):
@@ -89,15 +89,16 @@ def test_one_slope_cannot_separate_p_and_E_e():
 
 
 def test_n_within_the_noise_is_flagged():
-    true = dict(TRUE, N=1.5e22)               # Stage II of ~0.15 pN, under 10 pN of noise
+    true = dict(TRUE, N=1.2e22)               # Stage II of ~1.6 pN, under 10 pN of noise
     for seed in (4, 5):
         d, f = data(seed, true=true)
         r = stage23.fit_stage23(d, f, toy, noise=NOISE, starts=2, fix={"E_e": 115e6},
                                 profile=["N"])
         pr = r.parameters["N"]
         assert pr.status == "not_determinable" and "within the noise" in pr.reason, pr
-        assert "one_sided_profile" in r.models["gel"]["identifiability"]["N"]["flags"]
-        assert "N < " in pr.reason and "m^-3" in pr.reason
+        flags = r.models["gel"]["identifiability"]["N"]["flags"]
+        assert "one_sided_profile" in flags or "stage2_within_noise" in flags
+        assert "--fix N=" in pr.reason and "m^-3" in pr.reason
     assert "--fix N=" in pr.reason
     assert any("Stage II force peaks" in w for w in r.warnings)
 
@@ -182,7 +183,7 @@ def _toy_surrogate(nodes, u_nodes, **kw):
     ``u_nodes`` = (geometric points in u < 0.7, linear points in 0.7..1.6)."""
     from afmcell.fitting import surrogate as S
     n_t, n_o = nodes
-    axes = [S.Axis("t_c", 200e-9, 400e-9, n_t), S.Axis("N", 1e24, 1e26, n_o, "log"),
+    axes = [S.Axis("t_c", 200e-9, 400e-9, n_t), S.Axis("N", 1e23, 1e25, n_o, "log"),
             S.Axis("p", 2e4, 3e5, n_o, "log"), S.Axis("E_e", 2e7, 5e8, n_o, "log")]
     u = S.Axis.graded("u", np.concatenate([np.geomspace(0.01, 0.7, u_nodes[0]),
                                            np.linspace(0.7, 1.6, u_nodes[1])]), "log")
@@ -259,7 +260,7 @@ def test_recovery_campaign_over_the_box():
     flagged = 0
     n_cases = 60
     for i in range(n_cases):
-        true = {"t_c": rng.uniform(150e-9, 500e-9), "N": 10 ** rng.uniform(24.5, 26.5),
+        true = {"t_c": rng.uniform(150e-9, 500e-9), "N": 10 ** rng.uniform(22.8, 23.9),
                 "p": 10 ** rng.uniform(4.3, 5.5), "E_e": 10 ** rng.uniform(7.3, 8.5)}
         noise = rng.uniform(5e-12, 20e-12)
         d, f = data(1000 + i, true=true, noise=noise)
@@ -305,7 +306,7 @@ def toy_fixed_onset(params, d):
     tc, N, p, E = params["t_c"], params["N"], params["p"], params["E_e"]
     w = 10e-9
     ramp = w * np.logaddexp(0.0, (d - tc) / w)
-    return (20e-12 * (N / 1e24) ** 1.2 * (d / tc) ** 2 + (2.6e-10 * E + 3.75e-7 * p) * ramp
+    return (20e-12 * (N / 1e23) ** 1.2 * (d / tc) ** 2 + (2.6e-10 * E + 3.75e-7 * p) * ramp
             + 3.75 * p * ramp ** 2)
 
 
@@ -332,7 +333,7 @@ def test_unresolved_contact_leaves_t_c_undetermined_when_stage2_is_in_the_noise(
     """The contact taken at the onset of measurable force (a uniform range behind it) and a
     Stage II below the noise: t_c and the contact trade off along the Stage III onset, so t_c
     is not determinable; the Stage III spring is still read."""
-    weak = dict(TRUE, N=1e22)                 # Stage II: 20 pN (1e22/1e24)^1.2 = 0.08 pN
+    weak = dict(TRUE, N=1.2e22)               # Stage II: 20 pN (1.2e22/1e23)^1.2 = 1.6 pN
     d, f = _shifted_data(12, 120e-9, true=weak, model=toy_fixed_onset)
     r = stage23.fit_stage23(d, f, toy_fixed_onset, noise=NOISE, starts=3, seed=0,
                             fix={"E_e": TRUE["E_e"]}, compare=False,

@@ -154,13 +154,16 @@ def _pairs(items, option, current):
               help="Fit t_c, N, p, E_e on Stages II/III [default on].")
 @click.option("--profile", "profile", is_flag=True, default=None,
               help="Stages II/III: profile-likelihood intervals too (slower).")
+@click.option("--refine", type=click.Choice(["fe"]), default=None,
+              help="Stages II/III: polish the surrogate optimum with the full FE model and "
+                   "report the difference (minutes per curve).")
 @click.option("--x-unit", default=None, help="Plain files without header: unit of column 1.")
 @click.option("--y-unit", default=None, help="Plain files without header: unit of column 2.")
 def fit(curves, out_dir, as_json, no_plot, settings_file, spring_constant, sensitivity,
         tip_radius, half_angle, medium, ionic_strength, debye_length, tip_charge, eps_r,
         lambda_free, model,
         contact_model, contact_depth_min, contact_depth_max, model_contact, fix, prior,
-        cell_radius, stage23, profile, x_unit, y_unit):
+        cell_radius, stage23, profile, refine, x_unit, y_unit):
     """Fit one or more curve files: stages I/II/III, the double-layer force, a contact model.
 
     The tip angle is always the HALF-angle of the cone.
@@ -175,7 +178,7 @@ def fit(curves, out_dir, as_json, no_plot, settings_file, spring_constant, sensi
                    sigma_t=tip_charge, eps_r=eps_r,
                    contact_depth_min=contact_depth_min, contact_depth_max=contact_depth_max,
                    model_contact=model_contact, cell_radius=cell_radius, stage23=stage23,
-                   stage23_profile=profile, fix=_pairs(fix, "--fix", st.fix),
+                   stage23_profile=profile, refine=refine, fix=_pairs(fix, "--fix", st.fix),
                    priors=_pairs(prior, "--prior", st.priors))
     st = st.with_(**changes)
     if contact_model is not None:

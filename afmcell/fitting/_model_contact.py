@@ -15,8 +15,9 @@ from ..params import medium as get_medium
 from .contact_model import ModelContact, capsule_family, fit_model_contact
 from .results import ParamResult
 
-T_C_MODEL = ("capsule-model contact fit (forward-model Winkler capsule, E_c and lambda0 from "
-             "the gel model for the bath; to be replaced by the FE surrogate, issue 6)")
+T_C_MODEL = ("capsule-model contact fit (the model_contact_family's capsule at Table 1's N "
+             "in series with an envelope spring: capsule-fe, the FE capsule table, by default; "
+             "capsule-winkler, the analytic stand-in)")
 
 
 def _capsule_winkler(med, R_t, half_angle):
@@ -26,7 +27,13 @@ def _capsule_winkler(med, R_t, half_angle):
 # Plug-in point: name -> factory(medium, R_t, half_angle) -> family (an object with
 # make(t_c=, k_e=) -> ContactModel, scaled(factor), describe(), name). The FE surrogate of
 # issue 6 registers itself here and is chosen with the setting ``model_contact_family``.
-FAMILIES = {"capsule-winkler": _capsule_winkler}
+def _capsule_fe(med, R_t, half_angle):
+    from .cell_model import CapsuleFEFamily
+    return CapsuleFEFamily(med.c0, R_t, half_angle, source=f"FE capsule table, {med.name}, "
+                           "Table 1 N")
+
+
+FAMILIES = {"capsule-winkler": _capsule_winkler, "capsule-fe": _capsule_fe}
 
 
 def register_family(name: str, factory) -> None:
@@ -64,11 +71,14 @@ def run(prep, seg, settings, curve, R_t: float, half_angle: float):
         fam = factory(med, R_t, half_angle)
     except AfmcellError as err:
         return None, f"capsule model unavailable: {err}"
-    mc = fit_model_contact(prep.separation, prep.force, prep.noise_rms, family=fam,
-                           x3=seg.stage("III").start.value, k3=seg.stage3_slope,
-                           x_on=seg.contact.value,
-                           max_stderr=settings.model_contact_max_stderr,
-                           spring_constant=curve.metadata.spring_constant)
+    try:
+        mc = fit_model_contact(prep.separation, prep.force, prep.noise_rms, family=fam,
+                               x3=seg.stage("III").start.value, k3=seg.stage3_slope,
+                               x_on=seg.contact.value,
+                               max_stderr=settings.model_contact_max_stderr,
+                               spring_constant=curve.metadata.spring_constant)
+    except AfmcellError as err:
+        return None, f"the capsule-model contact fit failed: {err}"
     return mc, mc.reason
 
 

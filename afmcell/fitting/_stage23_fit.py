@@ -35,6 +35,9 @@ from .results import CurveData, ParamResult
 from .stage23 import DEFAULT_BOX, NAMES, _coords, fit_stage23
 
 MIN_POINTS = 20
+#: the FE's capsule film (fe/scenes.py DEFAULT_FILM): the model's Stage III begins at t_c - h_f,
+#: so a start at the observed onset puts t_c this much deeper
+FILM_GUESS = 4e-9
 #: the envelope table's measured worst error against fresh FE runs (docs/inversion.md), added
 #: to the noise in quadrature: a surrogate error must not be read as Stage III curvature
 MODEL_REL_ERROR = 0.006
@@ -67,8 +70,22 @@ def _bath(settings, curve):
     return PARAMS["c0"].default, "default c0 (Table 1 Milli-Q, v_w c0 = 1e-6): bath unknown"
 
 
-def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1):
-    """Returns ``(parameters, models, curves, correlations, warnings)`` for the FitResult."""
+def contact_prior(method: str, stderr: float | None) -> dict:
+    """The depth origin's uncertainty for the fit: a Gaussian of the contact's standard
+    error where the contact was resolved (Stage I fit, model-based contact), else a uniform
+    range from the onset of measurable force back to the box's thickest capsule (the tip
+    may have touched a soft capsule that early without a measurable force)."""
+    if method != "force-threshold" and stderr is not None and stderr > 0:
+        return {"sigma": float(max(stderr, 0.05e-9))}
+    return {"lo": 0.0, "hi": float(DEFAULT_BOX["t_c"][1])}
+
+
+def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact=None,
+        k3=None):
+    """Returns ``(parameters, models, curves, correlations, warnings)`` for the FitResult.
+
+    ``contact``: ``(method, stderr)`` of the contact point (:func:`contact_prior`); ``k3``:
+    the segmentation's Stage III slope [N/m] (the noise there is scaled by ``1 + k3/k``)."""
     st = settings
     empty = ({}, {}, {}, [])
     if not st.stage23:
@@ -80,9 +97,15 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1):
         return (_all_nd(f"no Stage II ({why}): no capsule or envelope response to fit"),
                 *empty)
     sel = xr < 0
+    if sel.sum() < MIN_POINTS:
+        return (_all_nd(f"only {int(sel.sum())} points after contact (need {MIN_POINTS})"),
+                *empty)
+    prior = contact_prior(*contact) if contact else None
+    if prior is not None and "hi" in prior:
+        # the contact may lie up to prior["hi"] before the onset of force: those points are
+        # fitted too (depth < 0 there: no force unless the fitted contact moves out)
+        sel = xr < prior["hi"]
     d, f = -xr[sel], F[sel]
-    if d.size < MIN_POINTS:
-        return (_all_nd(f"only {d.size} points after contact (need {MIN_POINTS})"), *empty)
     fix = dict(st.fix or {})
     priors = dict(st.priors or {})
     held = {}
@@ -110,6 +133,8 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1):
     dl = (lambda dd: np.full(np.shape(dd), F_dl0)) if F_dl0 else None
     nu_c = float(st.poisson)
 
+    scale = _stage3_noise_scale(d, f, noise, None if no3 else s3.start)
+
     def hertz(dd, E):
         return 4.0 / 3.0 * E / (1 - nu_c ** 2) * math.sqrt(R_t) * np.asarray(dd) ** 1.5
     try:
@@ -117,9 +142,17 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1):
                           starts=st.stage23_starts, seed=st.seed if st.seed is not None else 0,
                           double_layer=dl, other_params={"R": R},
                           profile=bool(st.stage23_profile), hertz=hertz,
-                          model_rel_error=MODEL_REL_ERROR)
+                          model_rel_error=MODEL_REL_ERROR,
+                          contact=prior, noise_scale=scale,
+                          onset=(-float(s3.start) + FILM_GUESS) if not no3 and s3.start is not None
+                          and s3.start < 0 else None)
     except AfmcellError as err:
         return (_all_nd(f"the Stage II/III fit failed: {err}"), *empty)
+    if st.refine == "fe" and res.parameters["t_c"].value is not None:
+        res = _refine(res, d, f, model, noise=noise, fix=fix, priors=priors or None,
+                      double_layer=dl, other_params={"R": R},
+                      contact=prior, noise_scale=scale, max_nfev=int(st.refine_max_nfev),
+                      warnings=warnings)
     gel = res.models["gel"]
     gel.update(model.describe(), cell_radius=R, cell_radius_source=R_src, c0_source=c0_src,
                double_layer_after_contact=F_dl0, held_at_table1=held)
@@ -138,7 +171,7 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1):
         params = _bounds(params, res.best, priors, fix, model)
         params = _separability(params, res, redchi, warnings)
         params = _with_stiffness(params, res)
-    depth_env = float(np.max(model.envelope_depth(res.best, d)))
+    depth_env = float(np.max(model.envelope_depth(res.best, d + float(res.best.get("dx", 0.0)))))
     gel["envelope_depth_reached"] = depth_env
     if depth_env > model.envelope_depth_max:
         warnings.append(f"the fitted envelope indentation {depth_env * 1e9:.3g} nm exceeds "
@@ -146,6 +179,51 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1):
                         "linearly beyond it")
     curves = {k: CurveData(v.x, v.y, v.x_unit, v.y_unit, v.label) for k, v in res.curves.items()}
     return params, res.models, curves, dict(res.correlations), warnings + list(res.warnings)
+
+
+def _stage3_noise_scale(d, f, noise, s3_start):
+    """Per-point noise factor: 1 in Stage II, the measured scatter over the baseline noise in
+    Stage III. The separation carries the deflection's noise, so where the force rises at a
+    slope ``s`` its noise is ``noise (1 + s/k)`` (``k`` the cantilever; 4-8x in a steep Stage
+    III); measured as the robust rms (1.4826 MAD) of the Stage III points about a quadratic,
+    which needs no spring constant (a separation-force file has none)."""
+    if s3_start is None:
+        return None
+    sel = d > -float(s3_start)
+    if sel.sum() < 10:
+        return None
+    x = d[sel]
+    r = f[sel] - np.polyval(np.polyfit(x - x.mean(), f[sel], 2), x - x.mean())
+    sd = 1.4826 * float(np.median(np.abs(r - np.median(r))))
+    return np.where(sel, max(1.0, sd / noise), 1.0)
+
+
+def fe_cell_model(model: CellModel, **fe_kw):
+    """The full FE model with the same parameters as ``model`` (``--refine fe``): the sphere
+    scene at the cell model's bath, tip and envelope constants (coarse mesh, 20 steps)."""
+    from .surrogate_cell import fe_forward
+    kw = dict(mesh="coarse", steps=20, wall_limit=600.0, **fe_kw)
+    base = {k: v for k, v in model.base.items() if k in ("t_e", "nu", "chi", "z0", "C0",
+                                                         "c0", "R_t", "half_angle")}
+
+    def forward(params, depth):
+        return fe_forward({**base, **params}, depth, **kw)
+    return forward
+
+
+def _refine(res, d, f, model, *, warnings, max_nfev, forward=None, **kw):
+    """Polish ``res`` with the full FE (stage23.refine_stage23); ``models["refine"]`` holds the
+    change of every parameter; the reported parameters stay the surrogate fit's."""
+    from .stage23 import refine_stage23
+    fwd = forward or fe_cell_model(model)
+    try:
+        ref = refine_stage23(d, f, res, fwd, max_nfev=max_nfev, **kw)
+    except AfmcellError as err:
+        warnings.append(f"--refine fe failed: {err}")
+        return res
+    res.models["refine"] = dict(ref.models["refine"], forward="full FE (sphere scene, coarse "
+                                "mesh, 20 steps)", refined_best={n: ref.best[n] for n in NAMES})
+    return res
 
 
 def _bounds(params, best, priors, fix, model):

@@ -195,7 +195,10 @@ def _start(prob: _Problem, x3, F3, k_e0, t_grid):
     force at the Stage III onset). Returns the best ``(x_c, t_c, offset)``."""
     best = (math.inf, None, None, None)
     for t_c in t_grid:
-        m = prob.family.make(t_c=t_c, k_e=k_e0)
+        try:
+            m = prob.family.make(t_c=t_c, k_e=k_e0)
+        except ParameterError:          # outside the family's (table's) range
+            continue
         dd = np.linspace(0.0, 3.0 * t_c + 5.0 * F3 / k_e0, 3000)
         ff = m.force(dd)
         if ff[-1] <= F3:

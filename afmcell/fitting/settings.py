@@ -94,7 +94,7 @@ class FitSettings:
     # model-based contact when the force does not resolve it (docs/segmentation.md)
     model_contact: bool = True
     model_contact_max_stderr: float = 5e-9    # m: larger uncertainty -> not claimed
-    model_contact_family: str = "capsule-winkler"   # fitting._model_contact.FAMILIES
+    model_contact_family: str = "capsule-fe"   # fitting._model_contact.FAMILIES
     # Stages II/III: t_c, N, p, E_e (fitting.stage23 through fitting.cell_model)
     stage23: bool = True
     fix: dict | None = None                   # name -> SI value, e.g. {"E_e": 115e6}
@@ -102,6 +102,8 @@ class FitSettings:
     cell_radius: float | None = None          # m (default: Table 1, 350 nm)
     stage23_starts: int = 3
     stage23_profile: bool = False             # profile-likelihood intervals (slower)
+    refine: str | None = None                 # "fe": polish the optimum with the full FE
+    refine_max_nfev: int = 15                 # FE runs the polish may take
     # output
     max_curve_points: int = 2000
     preprocessing: tuple | None = None        # step specs for preprocess.run_pipeline
@@ -146,6 +148,10 @@ class FitSettings:
         object.__setattr__(self, "priors", _stage23_values(self.priors, "priors"))
         if self.cell_radius is not None:
             PARAMS["R"].check(self.cell_radius)
+        if self.refine not in (None, "fe"):
+            raise ParameterError(f"refine must be 'fe' or empty, got {self.refine!r}")
+        if int(self.refine_max_nfev) < 1:
+            raise ParameterError("refine_max_nfev must be at least 1")
         if int(self.stage23_starts) < 1:
             raise ParameterError("stage23_starts must be at least 1")
         if self.max_curve_points < 10:

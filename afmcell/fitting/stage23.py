@@ -39,10 +39,15 @@ from .profile import profile_interval
 from .results import CurveData, ParamResult
 
 NAMES = ("t_c", "N", "p", "E_e")
-#: default box (issue 6): ``p`` in log from 1 kPa (a log axis cannot hold 0).
-DEFAULT_BOX = {"t_c": (50e-9, 600e-9, "lin"), "N": (1e22, 1e27, "log"),
+#: default box (issue 6): ``p`` in log from 1 kPa (a log axis cannot hold 0); ``N`` from 1e22
+#: to 1e24 m^-3, the FE capsule table's range (docs/inversion.md: its FE runs at 1e25 took
+#: 5-10 min each on this machine, at 1e21 in Milli-Q they stop; the issue's box goes to 1e27).
+DEFAULT_BOX = {"t_c": (50e-9, 600e-9, "lin"), "N": (1e22, 1e24, "log"),
                "p": (1e3, 5e5, "log"), "E_e": (5e6, 5e8, "log")}
 BAD_RESIDUAL = 1e6
+#: Stage II stands above the noise when the model's force there peaks above this many noise
+#: rms; below it N is not determined, nor t_c without a resolved contact
+STAGE2_SNR_MIN = 3.0
 
 
 def noise_from_baseline(x, force) -> float:
@@ -146,7 +151,8 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                 profile=False, compare: bool = True, hertz: Callable | None = None,
                 corr_threshold: float = 0.95, rel_stderr_max: float = 0.5,
                 max_nfev: int = 400, model_name: str = "gel",
-                model_rel_error: float = 0.0, contact: Mapping | None = None) -> Stage23Result:
+                model_rel_error: float = 0.0, contact: Mapping | None = None,
+                onset: float | None = None, noise_scale=None) -> Stage23Result:
     """Fit Stages II/III; see the module docstring. ``depth`` [m] from first contact with the
     capsule surface, ``force`` [N] (baseline removed), ``noise`` [N] per point; ``profile``:
     ``True`` (every free parameter) or an iterable of names to profile; ``model_rel_error``:
@@ -156,7 +162,13 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     ``depth + dx``): ``{"sigma": s}`` a Gaussian prior of width ``s`` [m] (a contact resolved by
     the Stage I fit or the force, with its standard error), ``{"lo": a, "hi": b}`` a uniform
     range (a contact taken at the onset of measurable force: the tip may have touched the
-    soft capsule up to ``b`` earlier). Its covariance with ``t_c`` is in ``t_c``'s error."""
+    soft capsule up to ``b`` earlier). Its covariance with ``t_c`` is in ``t_c``'s error.
+    ``onset``: the observed Stage II -> III depth (the segmentation's), a start value: the
+    first start puts ``t_c`` there, the others near it (or, with a uniform contact range, on
+    the valley ``dx = t_c - onset``): the onset is a sharp feature that a start far from it
+    does not find. ``noise_scale``: a per-point factor (>= 1) on ``noise``: the separation
+    carries the deflection's noise, so where the force rises at a slope ``s`` its noise is
+    ``noise (1 + s/k)`` for a cantilever of stiffness ``k`` (errors in both variables)."""
     d = np.asarray(depth, dtype=float)
     f = np.asarray(force, dtype=float)
     if d.shape != f.shape or d.size < 8:
@@ -182,6 +194,9 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
             coords["dx"] = _Coord("dx", lo, hi, "lin")
     other = dict(other_params or {})
     dl = np.asarray(double_layer(d), dtype=float) if double_layer else np.zeros_like(d)
+    noise_pt = noise if noise_scale is None else noise * np.asarray(noise_scale, dtype=float)
+    if np.shape(noise_pt) not in ((), d.shape) or not np.all(np.asarray(noise_pt) >= noise):
+        raise ParameterError("noise_scale must be >= 1 and have one value per point")
     free = list(coords)
     warnings = []
 
@@ -196,9 +211,10 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
             with np.errstate(all="ignore"):
                 m = np.asarray(model(physical(qvals), d), dtype=float) + dl
         except (ParameterError, ConvergenceError):      # outside the table, a failed run
-            return np.full(d.shape, BAD_RESIDUAL)
+            return np.full(d.size + (sig_c is not None), BAD_RESIDUAL)
         # the forward model's own (measured) relative error, in quadrature with the noise
-        sig = np.sqrt(noise ** 2 + (model_rel_error * m) ** 2) if model_rel_error else noise
+        sig = np.sqrt(noise_pt ** 2 + (model_rel_error * m) ** 2) if model_rel_error \
+            else noise_pt
         r = (f - m) / sig
         if sig_c is not None:                          # the contact's Gaussian prior
             r = np.append(r, coords["dx"].x(qvals["dx"]) / sig_c)
@@ -211,14 +227,26 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     runs = []
     for i in range(max(1, int(starts))):
         params = lmfit.Parameters()
+        q = {}
         for n in free:
-            if i == 0 and n == "dx":
-                q0 = coords[n].q(0.0)                  # the contact as estimated
+            if i == 0 and n == "dx":                   # the contact as estimated
+                q[n] = coords[n].q(initial.get("dx", 0.0) if initial else 0.0)
+            elif i == 0 and n == "t_c" and onset is not None and not (initial and n in initial):
+                q[n] = coords[n].q(float(np.clip(onset, coords[n].lo, coords[n].hi)))
             elif i == 0:
-                q0 = coords[n].q(initial[n]) if initial and n in initial else 0.5
+                q[n] = coords[n].q(initial[n]) if initial and n in initial else 0.5
             else:
-                q0 = rng.uniform(0.02, 0.98)
-            params.add(n, value=float(np.clip(q0, 0.0, 1.0)), min=0.0, max=1.0)
+                q[n] = rng.uniform(0.02, 0.98)
+        if i > 0 and onset is not None and "t_c" in q and "dx" in q and sig_c is None:
+            # a start on the valley where the model's Stage III begins at the observed onset:
+            # t_c anywhere, the contact moved by t_c - onset
+            c = coords["dx"]
+            q["dx"] = c.q(float(np.clip(coords["t_c"].x(q["t_c"]) - onset, c.lo, c.hi)))
+        elif i > 0 and onset is not None and "t_c" in q:
+            q["t_c"] = coords["t_c"].q(float(np.clip(onset * (1 + 0.03 * rng.standard_normal()),
+                                                     coords["t_c"].lo, coords["t_c"].hi)))
+        for n in free:
+            params.add(n, value=float(np.clip(q[n], 0.0, 1.0)), min=0.0, max=1.0)
         mini = lmfit.Minimizer(userfcn, params, nan_policy="raise", calc_covar=False)
         res = mini.minimize(method="least_squares", max_nfev=max_nfev)
         runs.append((float(res.chisqr), mini, res))
@@ -286,7 +314,33 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                                list(se_t[phys_i]), cov_t[np.ix_(phys_i, phys_i)], log=logs,
                                corr_threshold=corr_threshold, rel_stderr_max=rel_stderr_max,
                                profiles=profiles, combos=combos)
-    if "dx" in free and "t_c" in verdicts and not verdicts["t_c"].determinable:
+    snr2 = _stage2_snr(model, best, d, noise)
+    if snr2 is not None and snr2 < STAGE2_SNR_MIN:
+        within = (f"the Stage II force peaks at {snr2:.2g}x the noise (below "
+                  f"{STAGE2_SNR_MIN:g}x): within the noise")
+        if "N" in verdicts and verdicts["N"].determinable:
+            verdicts["N"] = replace(verdicts["N"], determinable=False,
+                                    flags=verdicts["N"].flags + ("stage2_within_noise",),
+                                    reason=(
+                f"{within}, so the capsule's chain density is not determined; fix it with "
+                f"{identify.fix_hint('N')}"))
+        if "dx" in free and sig_c is None and "t_c" in verdicts:
+            i_t, i_x = free.index("t_c"), free.index("dx")
+            g = np.zeros(len(free))
+            g[i_t], g[i_x] = 1.0, -1.0
+            se_on = float(np.sqrt(max(g @ cov_t @ g, 0.0)))
+            combo_out["stage3_onset"] = {"value": best["t_c"] - best["dx"], "stderr": se_on,
+                                         "unit": "m", "expression": "t_c - dx"}
+            verdicts["t_c"] = replace(verdicts["t_c"], determinable=False,
+                                      flags=verdicts["t_c"].flags + ("contact_unresolved",),
+                                      reason=(
+                f"the contact is not resolved (no Stage I, taken at the onset of force) and "
+                f"{within}: nothing shows where the capsule begins, so t_c trades off against "
+                f"the contact; the data determine where Stage III begins, "
+                f"{1e9 * (best['t_c'] - best['dx']):.4g} +- {1e9 * se_on:.2g} nm after the onset "
+                "of force; fix t_c with --fix t_c=VALUE (e.g. from imaging)"))
+    if "dx" in free and "t_c" in verdicts and not verdicts["t_c"].determinable and \
+            "trades off" not in (verdicts["t_c"].reason or ""):
         r_dx = correlations.get("t_c|dx")
         if r_dx is not None and abs(r_dx) > corr_threshold:
             v = verdicts["t_c"]
@@ -304,7 +358,6 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         se = best[n] * identify.LN10 * se_t[i] if coords[n].scale == "log" else se_t[i]
         parameters[n] = identify.to_param_result(n, best[n], se, unit, verdicts[n],
                                                  model=model_name)
-    snr2 = _stage2_snr(model, best, d, noise)
     gel = {"model": model_name, "equation": "forward model (FE surrogate) + double layer",
            "valid": bool(res.success), "chisqr": chi2, "redchi": redchi, "n_points": n_pts,
            "n_free": k, "aic": chi2 + 2 * k, "bic": chi2 + k * math.log(n_pts),
@@ -323,7 +376,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                              if "dx" in free else None),
            "notes": "stderr and correlations in the fitted coordinates (log10 for "
                     + ", ".join(logs) + "); AIC/BIC in the known-noise form"}
-    if snr2 is not None and snr2 < 3 and "N" in free:
+    if snr2 is not None and snr2 < STAGE2_SNR_MIN and "N" in free:
         warnings.append(f"the Stage II force peaks at {snr2:.2g}x the noise: N is poorly "
                         "constrained")
     models = {model_name: gel}
@@ -363,7 +416,8 @@ def _stage3_stiffness(model, physical, qbest, free, d, cov_q):
 
 
 def _stage2_snr(model, best, d, noise):
-    sel = (d > 0) & (d <= 0.8 * best["t_c"])
+    dd = d + float(best.get("dx", 0.0))            # the model's own depth (contact shift)
+    sel = (dd > 0) & (dd <= 0.8 * best["t_c"])
     if not sel.any():
         return None
     return float(np.max(np.abs(np.asarray(model(best, d[sel]), dtype=float))) / noise)
@@ -449,7 +503,7 @@ def refine_stage23(depth, force, first: Stage23Result, forward: Callable, *, noi
     ``models["refine"]`` reports the change of every parameter, relative to the surrogate's
     value and in units of its standard error.
     """
-    init = {n: v for n, v in first.best.items() if n in NAMES}
+    init = {n: v for n, v in first.best.items() if n in NAMES or n == "dx"}
     kw = dict(kw, starts=1, initial=init, max_nfev=max_nfev)
     kw.setdefault("compare", False)
     res = fit_stage23(depth, force, forward, noise=noise, model_name="gel_refined", **kw)

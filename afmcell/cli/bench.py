@@ -19,6 +19,10 @@ BENCHES: dict[str, tuple[str, str, str]] = {
            "FE model: force error against run time for a ladder of meshes and steps."),
     "batch": ("afmcell.cli.bench_batch", "bench_batch",
               "Batch mode: curves/s, parallel efficiency, overhead, peak memory, report time."),
+    "recovery": ("afmcell.cli.bench_recovery", "bench_recovery",
+                 "Parameter recovery on synthetic curves with known truth (issue 6)."),
+    "surrogate": ("afmcell.cli.bench_recovery", "bench_surrogate",
+                  "Cell surrogate vs stored full FE runs: error per stage against time."),
 }
 
 

@@ -1,0 +1,92 @@
+"""Error of the cell surrogate against full FE runs, against its evaluation time (issue 6).
+
+:func:`bench_cell_model` evaluates :class:`~afmcell.fitting.cell_model.CellModel` (the FE
+capsule table in series with the FE envelope table) at the true parameters of stored full
+capsule-on-envelope FE runs (``afmcell generate --forward fe --box``: ``fe_runs.npz``), for a
+ladder of settings (interpolation ``linear`` / ``cubic``, composition grid ``n``), and reports
+per setting and stage the median and worst over runs of each run's median / worst relative
+force error (:func:`~afmcell.fitting.cell_model.composition_errors`) beside the time per
+300-point curve.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .cell_model import CellModel, composition_errors, load_capsule_table, load_envelope_table
+from .synth_fe import load_runs
+
+LADDER = (("linear", 100), ("linear", 200), ("cubic", 200), ("cubic", 400), ("cubic", 800))
+
+
+def _time_per_curve(model, cell, n_points=300, repeats=20) -> float:
+    prm = {k: float(cell[k]) for k in ("t_c", "N", "p", "E_e", "R")}
+    d = np.linspace(1e-9, prm["t_c"] + 30e-9, n_points)
+    model(prm, d)
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        model(prm, d)
+    return (time.perf_counter() - t0) / repeats
+
+
+def bench_cell_model(runs_path, ladder=LADDER) -> dict:
+    """Rows ``{method, n, stage, median, worst, time_per_curve_s, n_runs}`` and per-run detail."""
+    stored = load_runs(runs_path)
+    runs = [(k, cell, run) for k, (cell, run) in sorted(stored.items())
+            if not isinstance(run, str)]
+    failed = [k for k, (cell, run) in stored.items() if isinstance(run, str)]
+    rows, detail = [], {}
+    for method, n in ladder:
+        cap, env = load_capsule_table(method), load_envelope_table(method)
+        per = {"II": {"median": [], "worst": []}, "III": {"median": [], "worst": []}}
+        onset, times, skipped = [], [], []
+        for key, cell, run in runs:
+            c0 = float(run["spec"]["c0"])
+            try:
+                model = CellModel(env, cap, c0=c0, R_t=float(run["spec"]["R_t"]),
+                                  half_angle=float(run["spec"]["half_angle"]), n=n)
+                e = composition_errors(run, cell, c0, model=model)
+            except Exception as err:          # outside a table: recorded, not scored
+                skipped.append({"run": f"{key[0]}_{key[1]:03d}", "reason": str(err)})
+                continue
+            for s in ("II", "III"):
+                if e[s]:
+                    per[s]["median"].append(e[s]["median"])
+                    per[s]["worst"].append(e[s]["worst"])
+            if e.get("onset_model") is not None and e.get("onset_fe") is not None:
+                onset.append(e["onset_model"] - e["onset_fe"])
+            times.append(_time_per_curve(model, cell))
+            if (method, n) == ("cubic", 400):
+                detail[f"{key[0]}_{key[1]:03d}"] = {**e, "cell": cell}
+        for s, v in per.items():
+            if not v["median"]:
+                continue
+            rows.append({"method": method, "n": n, "stage": s,
+                         "median": float(np.median(v["median"])),
+                         "worst": float(np.max(v["worst"])),
+                         "median_of_worst": float(np.median(v["worst"])),
+                         "time_per_curve_s": float(np.median(times)), "n_runs": len(v["median"]),
+                         "onset_shift_median_m": float(np.median(onset)) if onset else None,
+                         "onset_shift_worst_m": float(np.max(np.abs(onset))) if onset else None})
+    return {"rows": rows, "detail": detail, "failed_runs": failed,
+            "skipped": skipped, "n_runs": len(runs)}
+
+
+def format_rows(rows) -> str:
+    out = ["| interpolation | n | stage | median of run medians | median of run worsts | worst "
+           "| time per 300-point curve [ms] | runs |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['method']} | {r['n']} | {r['stage']} | {100 * r['median']:.2f} % | "
+                   f"{100 * r['median_of_worst']:.2f} % | {100 * r['worst']:.2f} % | "
+                   f"{1e3 * r['time_per_curve_s']:.3g} | {r['n_runs']} |")
+    return "\n".join(out)
+
+
+def plot_rows(rows):
+    """Rows for :func:`afmcell.report.fe_plots.plot_error_vs_time` (the report layer draws)."""
+    return [{"case": f"Stage {r['stage']} (median of run worsts)", "error": r["median_of_worst"],
+             "time": r["time_per_curve_s"], "label": f"{r['method']} n={r['n']}"}
+            for r in rows if math.isfinite(r["median_of_worst"])]

@@ -43,7 +43,7 @@ def draw_cell(cond: dict, rng) -> dict:
 #: the recovery box of ``--box`` (issue 6): inside the fit's box and the tables' ranges,
 #: with the turgor strain p R/(E_e t_e) kept below BOX_STRAIN_MAX (the envelope table ends
 #: at 0.3, the neo-Hookean sphere has no inflated equilibrium beyond about 0.48)
-BOX = {"t_c": (80e-9, 400e-9, "lin"), "N": (1e23, 1e26, "log"), "p": (3e4, 3e5, "log"),
+BOX = {"t_c": (80e-9, 400e-9, "lin"), "N": (3e22, 1e24, "log"), "p": (3e4, 3e5, "log"),
        "E_e": (5e7, 3e8, "log"), "R": (280e-9, 450e-9, "lin")}
 BOX_STRAIN_MAX = 0.25
 BOX_EXTRA_DEPTH = 45e-9

@@ -128,7 +128,7 @@ def test_pipeline_model_contact_and_json(cacl2_curve):
     assert mc["status"] == "fitted" and mc["x_c"] == pytest.approx(0.0, abs=1e-15)
     assert mc["x_c_interval"][0] < 0 < mc["x_c_interval"][1]
     assert r.quality["segmentation_contact"] < -50e-9     # the onset of force: much deeper
-    assert r.parameters["t_c"].status == "fitted"
+    assert r.parameters["t_c"].status in ("fitted", "not_determinable")   # the FE-based fit's
     back = FitResult.from_dict(r.to_dict())
     assert back.stage("II").start_method == "model"
     assert back.to_dict() == r.to_dict()
@@ -196,7 +196,12 @@ def test_cli_reports_the_contact_method(capsys):
     d = json.loads(out)
     assert d["quality"]["contact_method"] == "model"
     assert d["stages"][1]["start_method"] == "model"
-    assert d["parameters"]["t_c"]["status"] == "fitted"
+    # t_c is the Stage II/III fit's (FE tables, not this curve's Winkler stand-in): a value
+    # or a verdict with its reason; the model contact's own t_c is in quality.model_contact
+    tc = d["parameters"]["t_c"]
+    assert tc["status"] in ("fitted", "not_determinable") and (tc["status"] == "fitted"
+                                                               or tc["reason"])
+    assert d["quality"]["model_contact"]["t_c"] > 0
     code, out, err = run(capsys, "fit", "--json", "--no-plot", "--no-model-contact",
                          "--no-stage23", path)
     assert code == 0, err

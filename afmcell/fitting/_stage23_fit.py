@@ -72,12 +72,16 @@ def _bath(settings, curve):
 
 def contact_prior(method: str, stderr: float | None) -> dict:
     """The depth origin's uncertainty for the fit: a Gaussian of the contact's standard
-    error where the contact was resolved (Stage I fit, model-based contact), else a uniform
+    error where the contact was resolved by a measurement (the Stage I fit), else a uniform
     range from the onset of measurable force back to the box's thickest capsule (the tip
-    may have touched a soft capsule that early without a measurable force)."""
-    if method != "force-threshold" and stderr is not None and stderr > 0:
+    may have touched a soft capsule that early without a measurable force). A model-based
+    contact counts as unresolved here: it is a fit of the same capsule model, which the
+    Stage II/III fit repeats with the contact free (and with N free)."""
+    if method not in ("force-threshold", "model") and stderr is not None and stderr > 0:
         return {"sigma": float(max(stderr, 0.05e-9))}
-    return {"lo": 0.0, "hi": float(DEFAULT_BOX["t_c"][1])}
+    # the onset of force lies after the contact; a model-based contact on either side of it
+    lo = -0.5 * float(DEFAULT_BOX["t_c"][1]) if method == "model" else 0.0
+    return {"lo": lo, "hi": float(DEFAULT_BOX["t_c"][1])}
 
 
 def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact=None,

@@ -334,11 +334,11 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
             verdicts["t_c"] = replace(verdicts["t_c"], determinable=False,
                                       flags=verdicts["t_c"].flags + ("contact_unresolved",),
                                       reason=(
-                f"the contact is not resolved (no Stage I, taken at the onset of force) and "
+                f"the contact is not resolved by a measurement (no Stage I fit) and "
                 f"{within}: nothing shows where the capsule begins, so t_c trades off against "
                 f"the contact; the data determine where Stage III begins, "
-                f"{1e9 * (best['t_c'] - best['dx']):.4g} +- {1e9 * se_on:.2g} nm after the onset "
-                "of force; fix t_c with --fix t_c=VALUE (e.g. from imaging)"))
+                f"{1e9 * (best['t_c'] - best['dx']):.4g} +- {1e9 * se_on:.2g} nm after the "
+                "estimated contact; fix t_c with --fix t_c=VALUE (e.g. from imaging)"))
     if "dx" in free and "t_c" in verdicts and not verdicts["t_c"].determinable and \
             "trades off" not in (verdicts["t_c"].reason or ""):
         r_dx = correlations.get("t_c|dx")

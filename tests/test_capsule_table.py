@@ -128,7 +128,9 @@ def test_cell_model_stage2_is_the_capsule_table():
     model = CellModel(c0=MEDIA["cacl2"].c0, R_t=20e-9, half_angle=HALF)
     prm = {"t_c": 152e-9, "N": 2.6e23, "p": 8e4, "E_e": 1.15e8, "R": 350e-9}
     dc, Fc, dmax = model.capsule_curve(prm)
-    assert dmax == pytest.approx(148e-9)
+    # t_c - h_f, less the thinning by turgor: 0.206 t_c p R/(E_e t_e) + 0.38 nm
+    s_t = 8e4 * 350e-9 / (1.15e8 * 26e-9)
+    assert dmax == pytest.approx(148e-9 - 0.206 * 152e-9 * s_t - 0.38e-9, rel=1e-9)
     d = np.linspace(20e-9, 140e-9, 13)
     F = model(prm, d)
     Fcap = np.interp(d, dc, Fc)
@@ -146,7 +148,7 @@ def test_fe_capsule_family_for_the_model_contact():
     from afmcell.fitting.cell_model import CapsuleFEFamily
     fam = CapsuleFEFamily(MEDIA["cacl2"].c0, 20e-9, HALF)
     m = fam.make(t_c=152e-9, k_e=0.08)
-    assert m.stage3_onset() == pytest.approx(148e-9)
+    assert m.stage3_onset() == pytest.approx(148e-9 - 0.38e-9)      # no turgor known: p = 0
     d = np.linspace(1e-9, 200e-9, 400)
     F = m.force(d)
     assert np.all(np.diff(F) > 0)

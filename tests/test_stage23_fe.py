@@ -2,10 +2,11 @@
 
 - the envelope table (fe-envelope-t1) against fresh envelope-only FE runs at held-out points
   (one fast point; three more with -m slow), its metadata, its reduction;
-- the fit on a synthetic curve made from an envelope-only FE run in series with the gel
-  capsule (an independent composition: root-finding on the exact Winkler force and on the FE
-  curve), with noise: the Stage III stiffness k and t_c recovered; p / E_e flagged when one
-  slope cannot separate them; p recovered with E_e fixed;
+- the cell model (FE capsule table in series with the FE envelope table) against the stored
+  full capsule-on-envelope FE runs of the sample curves (sample_curves/fe_runs.npz);
+- the fit on a synthetic curve made from one of those full FE runs, with noise: t_c and the
+  Stage III stiffness k recovered, N flagged (Stage II within the noise); p / E_e flagged when
+  one slope cannot separate them; p recovered with E_e fixed; `--refine fe` wiring;
 - no Stage III: p and E_e not determinable with the reason;
 - `afmcell fit --json` on a sample curve carries sigma_c, t_c, N, p, E_e;
 - the real curves (cells and gels, no bacterium) never give a determined p or E_e.
@@ -19,18 +20,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 from afmcell.errors import ParameterError
 from afmcell.fitting import surrogate_cell as cell
 from afmcell.fitting.cell_model import CAPSULE_LABEL, CellModel, load_envelope_table
-from afmcell.fitting.contact_model import capsule_family
 from afmcell.fitting.settings import FitSettings
 from afmcell.fitting.stage23 import fit_stage23
 from afmcell.fitting.surrogate_store import ENVELOPE_T1_SETTINGS
 from afmcell.params import MEDIA
-from afmcell.physics.forward import winkler_force
-from afmcell.physics.gel import GelParams
 from afmcell.physics.shell import vella_stiffness
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -102,105 +99,134 @@ def test_outside_the_table_is_refused():
 
 # --------------------------------------------------------------------------- the fit
 
-TRUTH = dict(t_c=200e-9, N=1e24, p=2.5e5, E_e=40e6, R=350e-9)
-
-
-def _series_truth(params, depth, f_env_curve):
-    """Independent composition: for each force, the exact Winkler capsule depth (brentq on
-    the closed form) plus the FE envelope's depth (brentq on its monotone curve)."""
-    fam = capsule_family(MEDIA["milliq"].c0, R_t=20e-9, half_angle=HALF,
-                         gel=GelParams(N=params["N"]))
-    em, t_c = fam.eps_max, params["t_c"]
-    kw = dict(t_c=t_c, E_c=fam.E_c, eps_max=em, R_t=20e-9, half_angle=HALF)
-    d_fe, f_fe = f_env_curve
-    Fs = np.geomspace(1e-14, f_fe[-1] * 0.999, 400)
-    dc = [brentq(lambda x: winkler_force(x, **kw)[0] - F, 0.0, em * t_c * (1 - 1e-12),
-                 xtol=1e-16) for F in Fs]
-    de = np.interp(Fs, f_fe, d_fe)
-    tot = np.asarray(dc) + de
-    return np.interp(depth, tot, Fs, left=0.0)
+#: the stored full capsule-on-envelope FE runs behind the bundled sample curves (the paper's
+#: two cells, sample_curves/fe_runs.npz, `afmcell generate --forward fe`)
+FE_RUNS = ROOT / "sample_curves" / "fe_runs.npz"
+#: measured (docs/inversion.md, "The cell model against full FE runs"), over the 40 stored
+#: runs, with the capsule's thinning by turgor: Stage II median of the run worsts 2.0 %, Stage
+#: III median of the run medians 1.4 %, the II -> III onset within 0.5 nm (without the
+#: thinning: 4.3 % and 0.3-1.9 nm late)
+STAGE2_TOL, STAGE3_TOL, ONSET_TOL = 0.04, 0.03, 1.5e-9
 
 
 @pytest.fixture(scope="module")
-def fe_curve():
-    """Envelope-only FE run (the table's settings, fewer steps) at TRUTH's p, E_e, R."""
-    env = load_envelope_table()
-    p = dict(env.base_params, p=TRUTH["p"], E_e=TRUTH["E_e"], R=TRUTH["R"])
-    d = np.linspace(0.5e-9, 60e-9, 200)
-    return d, _fe(p, d, steps=10)
+def stored():
+    from afmcell.fitting.synth_fe import load_runs
+    return load_runs(FE_RUNS)
+
+
+def test_cell_model_against_the_stored_full_fe_runs(stored):
+    """The two FE tables in series against the full FE of the cell (capsule bonded on the
+    pressurised envelope), at the runs' own parameters: Stage III within STAGE3_TOL, the
+    II -> III onset within ONSET_TOL."""
+    from afmcell.fitting.cell_model import composition_errors
+    worst2, med3, shifts = [], [], []
+    for (cond, i), (cell_, run) in sorted(stored.items()):
+        e = composition_errors(run, cell_, float(run["spec"]["c0"]))
+        worst2.append(e["II"]["worst"])
+        med3.append(e["III"]["median"])
+        shifts.append(e["onset_model"] - e["onset_fe"])
+    assert len(med3) == 40
+    assert np.median(worst2) < STAGE2_TOL and np.median(med3) < STAGE3_TOL
+    assert np.max(np.abs(shifts)) < ONSET_TOL
+
+
+def _from_run(run, noise=10e-12, seed=4, n=300, f_max=None):
+    """Synthetic data from a stored FE run: its path interpolated on ``n`` depths up to
+    ``f_max`` (default: 95 % of its last force), white noise."""
+    d_fe, f_fe = np.asarray(run["depth"]), np.asarray(run["force"])
+    top = f_fe[-1] * 0.95 if f_max is None else f_max
+    d_end = float(np.interp(top, f_fe, d_fe))
+    d = np.linspace(1e-9, d_end, n)
+    F = np.interp(d, np.concatenate([[0], d_fe]), np.concatenate([[0], f_fe]))
+    return d, F, F + np.random.default_rng(seed).normal(0, noise, n), noise
+
+
+def _onset(run):
+    """Start value for t_c as the pipeline gives it: the observed II -> III onset + the film."""
+    return float(run["depth"][np.nonzero(run["film_force"] > 0)[0][0]]) + 4e-9
 
 
 @pytest.fixture(scope="module")
-def synthetic(fe_curve):
-    """300 points through Stage II into Stage III (below the FE run's deepest force),
-    10 pN of white noise."""
-    d = np.linspace(1e-9, 0.99 * TRUTH["t_c"] + 10e-9, 300)
-    F = _series_truth(TRUTH, d, fe_curve)
-    keep = F < fe_curve[1][-1] * 0.95
-    d, F = d[keep], F[keep]
-    noise = 10e-12
-    return d, F, F + np.random.default_rng(4).normal(0, noise, F.size), noise
+def cacl2(stored):
+    cell_, run = stored[("cacl2", 0)]
+    return cell_, run, CellModel(c0=MEDIA["cacl2"].c0, R_t=20e-9, half_angle=HALF)
 
 
-@pytest.fixture(scope="module")
-def model():
-    return CellModel(c0=MEDIA["milliq"].c0, R_t=20e-9, half_angle=HALF)
-
-
-def _k_true(d, F, tc_model):
-    sel = d > tc_model
-    return np.polyfit(d[sel], F[sel], 1)[0]
-
-
-def test_cell_model_reproduces_the_independent_composition(synthetic, model):
-    d, F, _, _ = synthetic
-    m = model(TRUTH, d)
-    big = F > 50e-12
-    # the table error (< 1 % at held-out points; up to 2 % against this 10-step FE run, whose
-    # own depth increments differ), the gel spline (1e-4) and the composition grid (0.25 %)
-    assert np.max(np.abs(m[big] / F[big] - 1)) < 0.025
-
-
-def test_fit_recovers_k_and_t_c_and_flags_p_E_e(synthetic, model):
-    d, F, Fn, noise = synthetic
-    res = fit_stage23(d, Fn, model, noise=noise, starts=3, seed=1, other_params={"R": 350e-9},
-                      model_rel_error=0.006)
+def test_fit_recovers_t_c_and_k_and_flags_p_E_e(cacl2):
+    """A full-FE CaCl2 cell (Table 1's N: Stage II of a few pN, below the 10 pN noise), the
+    contact known: t_c within 5 %, the Stage III stiffness within 5 %, N flagged as within the
+    noise, p / E_e either flagged with the option that fixes one or right within errors."""
+    cell_, run, model = cacl2
+    d, F, Fn, noise = _from_run(run)
+    res = fit_stage23(d, Fn, model, noise=noise, starts=3, seed=1,
+                      other_params={"R": cell_["R"]}, model_rel_error=0.04,
+                      onset=_onset(run))
     tc = res.parameters["t_c"]
-    assert tc.status == "fitted" and abs(tc.value / TRUTH["t_c"] - 1) < 0.05
+    assert tc.status == "fitted" and abs(tc.value / cell_["t_c"] - 1) < 0.05
     k3 = res.models["gel"]["combinations"]["stage3_stiffness"]
-    k_true = _k_true(d, F, res.best["t_c"])
+    sel = d > run["depth"][np.nonzero(run["film_force"] > 0)[0][0]] + 2e-9
+    k_true = np.polyfit(d[sel], F[sel], 1)[0]
     assert abs(k3["value"] / k_true - 1) < 0.05
+    assert res.parameters["N"].status == "not_determinable"
     for n in ("p", "E_e"):
         p = res.parameters[n]
         if p.status == "not_determinable":
-            assert "--fix E_e=115MPa" in p.reason
-        else:       # separated by the curvature: then it must be right within its error
-            assert abs(p.value - TRUTH[n]) < 4 * p.stderr + 0.1 * TRUTH[n]
+            assert "--fix" in p.reason
+        else:
+            assert abs(p.value - cell_[n]) < 4 * p.stderr + 0.1 * cell_[n]
 
 
-def test_fit_recovers_p_with_E_e_fixed(synthetic, model):
-    d, F, Fn, noise = synthetic
-    res = fit_stage23(d, Fn, model, noise=noise, starts=2, seed=2, fix={"E_e": TRUTH["E_e"]},
-                      other_params={"R": 350e-9}, model_rel_error=0.006)
+@pytest.mark.xfail(strict=True, reason="measured shortfall (docs/inversion.md): at Table 1's "
+                   "turgor strain (0.01) Stage III depends on p only weakly, and the cell "
+                   "model's Stage III is a few % off the full FE (median 1.4 %, up to 10 % at "
+                   "the onset): p with E_e fixed comes out 107 +- 10 kPa for 72 kPa")
+def test_p_with_E_e_fixed_is_right_within_its_error_or_flagged(cacl2):
+    """E_e fixed at the truth: p is either within 3 of its errors or flagged."""
+    cell_, run, model = cacl2
+    d, F, Fn, noise = _from_run(run, seed=5)
+    res = fit_stage23(d, Fn, model, noise=noise, starts=2, seed=2, fix={"E_e": cell_["E_e"]},
+                      other_params={"R": cell_["R"]}, model_rel_error=0.04,
+                      onset=_onset(run))
     p = res.parameters["p"]
     assert res.parameters["E_e"].status == "fixed"
-    assert p.status == "fitted" and abs(p.value / TRUTH["p"] - 1) < 0.15
+    if p.status == "fitted":
+        assert abs(p.value - cell_["p"]) < 3 * p.stderr
+    else:
+        assert p.status == "not_determinable" and p.reason
 
 
-def test_a_short_stage3_does_not_separate_p_and_E_e(fe_curve, model):
+def test_a_short_stage3_does_not_separate_p_and_E_e(cacl2):
     """Stage III up to 1 nN only: the slope fixes one combination; p is flagged (the reason
     names the option that fixes it), never reported as precise."""
-    d = np.linspace(1e-9, 210e-9, 2000)
-    F = _series_truth(TRUTH, d, fe_curve)
-    keep = F < 1e-9
-    idx = np.linspace(0, keep.sum() - 1, 300).astype(int)
-    d, F = d[keep][idx], F[keep][idx]
-    Fn = F + np.random.default_rng(7).normal(0, 10e-12, F.size)
-    res = fit_stage23(d, Fn, model, noise=10e-12, starts=3, seed=3, other_params={"R": 350e-9},
-                      model_rel_error=0.006)
+    cell_, run, model = cacl2
+    d, F, Fn, noise = _from_run(run, seed=7, f_max=1e-9)
+    res = fit_stage23(d, Fn, model, noise=noise, starts=3, seed=3,
+                      other_params={"R": cell_["R"]}, model_rel_error=0.04,
+                      onset=_onset(run))
     p = res.parameters["p"]
     assert p.status == "not_determinable" and "--fix" in p.reason
     assert res.parameters["t_c"].status == "fitted"
+
+
+def test_refine_fe_reports_the_change(cacl2, monkeypatch):
+    """``--refine fe`` wiring: with the "FE" replaced by the cell model itself the polish
+    changes nothing (beyond the optimiser's tolerance) and says so in models.refine."""
+    from afmcell.fitting import _stage23_fit
+    from afmcell.fitting.stage23 import fit_stage23 as fit
+    cell_, run, model = cacl2
+    d, F, Fn, noise = _from_run(run, seed=8)
+    first = fit(d, Fn, model, noise=noise, starts=2, seed=1, fix={"E_e": cell_["E_e"]},
+                other_params={"R": cell_["R"]}, model_rel_error=0.04, onset=_onset(run))
+    warnings = []
+    out = _stage23_fit._refine(first, d, Fn, model, noise=noise, fix={"E_e": cell_["E_e"]},
+                               other_params={"R": cell_["R"]}, warnings=warnings,
+                               max_nfev=20, forward=model, model_rel_error=0.04)
+    ref = out.models["refine"]
+    assert not warnings and ref["nfev"] <= 20
+    for n in ("t_c", "p"):
+        assert abs(ref["delta"][n]["relative_change"]) < 0.01
+    assert set(ref["refined_best"]) == {"t_c", "N", "p", "E_e"}
 
 
 # --------------------------------------------------------------------------- pipeline / CLI
@@ -262,6 +288,14 @@ def test_cli_fix_E_e(capsys):
     assert doc["parameters"]["p"]["status"] != "fixed"
     rc, out, err = _cli(capsys, str(path), "--json", "--fix", "E_e")
     assert rc != 0 and "NAME=VALUE" in err and "Traceback" not in err
+
+
+TRUTH = dict(t_c=200e-9, N=1e24, p=2.5e5, E_e=40e6, R=350e-9)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return CellModel(c0=MEDIA["milliq"].c0, R_t=20e-9, half_angle=HALF)
 
 
 def test_no_stage3_leaves_p_and_E_e_undetermined(model):

@@ -38,9 +38,10 @@ MIN_POINTS = 20
 #: the FE's capsule film (fe/scenes.py DEFAULT_FILM): the model's Stage III begins at t_c - h_f,
 #: so a start at the observed onset puts t_c this much deeper
 FILM_GUESS = 4e-9
-#: the envelope table's measured worst error against fresh FE runs (docs/inversion.md), added
-#: to the noise in quadrature: a surrogate error must not be read as Stage III curvature
-MODEL_REL_ERROR = 0.006
+#: the cell model's measured error against full FE runs (docs/inversion.md: the composition of
+#: the two tables against the 40 stored sample-curve runs, Stage III median 4.3 %), added to
+#: the noise in quadrature: a surrogate error must not be read as Stage III curvature
+MODEL_REL_ERROR = 0.04
 MISFIT_REDCHI = 25.0      # residual rms above 5x the noise: the model does not describe it
 #: p and E_e count as separated (by the curvature of Stage III, a second feature beside its
 #: slope) only when their correlation stays below SEPARATION_CORR and the model fits the
@@ -154,6 +155,7 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
         return (_all_nd(f"the Stage II/III fit failed: {err}"), *empty)
     if st.refine == "fe" and res.parameters["t_c"].value is not None:
         res = _refine(res, d, f, model, noise=noise, fix=fix, priors=priors or None,
+                      model_rel_error=MODEL_REL_ERROR,
                       double_layer=dl, other_params={"R": R},
                       contact=prior, noise_scale=scale, max_nfev=int(st.refine_max_nfev),
                       warnings=warnings)
@@ -185,21 +187,33 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
     return params, res.models, curves, dict(res.correlations), warnings + list(res.warnings)
 
 
-def _stage3_noise_scale(d, f, noise, s3_start):
-    """Per-point noise factor: 1 in Stage II, the measured scatter over the baseline noise in
-    Stage III. The separation carries the deflection's noise, so where the force rises at a
-    slope ``s`` its noise is ``noise (1 + s/k)`` (``k`` the cantilever; 4-8x in a steep Stage
-    III); measured as the robust rms (1.4826 MAD) of the Stage III points about a quadratic,
-    which needs no spring constant (a separation-force file has none)."""
-    if s3_start is None:
+def _stage3_noise_scale(d, f, noise, s3_start, window: int = 21):
+    """Per-point noise factor (>= 1): the local scatter of the data over the baseline noise.
+    The separation carries the deflection's noise, so where the force rises at a slope ``s``
+    its noise is ``noise (1 + s/k)`` (``k`` the cantilever: 4-8x in a steep Stage III).
+    Measured, without a spring constant (a separation-force file has none), as the rms of the
+    residuals about a running quadratic (Savitzky-Golay, ``window`` points, its own residual
+    deficit corrected) averaged over the same window; Stage III, when found, gets one factor
+    (the robust rms of its points about a quadratic)."""
+    from scipy.signal import savgol_filter
+    n = d.size
+    if n < 2 * window:
         return None
-    sel = d > -float(s3_start)
-    if sel.sum() < 10:
-        return None
-    x = d[sel]
-    r = f[sel] - np.polyval(np.polyfit(x - x.mean(), f[sel], 2), x - x.mean())
-    sd = 1.4826 * float(np.median(np.abs(r - np.median(r))))
-    return np.where(sel, max(1.0, sd / noise), 1.0)
+    order = np.argsort(d)
+    fs = f[order]
+    r = fs - savgol_filter(fs, window, 2)
+    r2 = np.convolve(r * r, np.ones(window) / window, mode="same") / (1.0 - 3.0 / window)
+    local = np.empty(n)
+    local[order] = np.sqrt(r2) / noise
+    scale = np.maximum(1.0, local)
+    if s3_start is not None:
+        sel = d > -float(s3_start)
+        if sel.sum() >= 10:
+            x = d[sel]
+            rr = f[sel] - np.polyval(np.polyfit(x - x.mean(), f[sel], 2), x - x.mean())
+            sd = 1.4826 * float(np.median(np.abs(rr - np.median(rr))))
+            scale = np.where(sel, max(1.0, sd / noise), scale)
+    return scale
 
 
 def fe_cell_model(model: CellModel, **fe_kw):
@@ -237,8 +251,8 @@ def _bounds(params, best, priors, fix, model):
     box = {**DEFAULT_BOX, **{k: (lo, hi, DEFAULT_BOX[k][2]) for k, (lo, hi) in priors.items()}}
     out, hit = dict(params), []
     for n in NAMES:
-        if n in fix or params[n].status == "fixed":
-            continue
+        if n in fix or params[n].status in ("fixed", "not_determinable"):
+            continue                    # a verdict already given (e.g. within the noise) stays
         lo, hi, scale = box[n]
         v = float(best[n])
         rel = (math.log(v / lo) / math.log(hi / lo) if scale == "log" else (v - lo) / (hi - lo))

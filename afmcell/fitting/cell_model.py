@@ -35,6 +35,10 @@ CAPSULE_LABEL = "capsule: FE table (capsule on a rigid sphere, fe-capsule-t1)"
 ENVELOPE_TABLE = "envelope_fe_t1.npz"
 ENVELOPE_FORWARD = "fe-envelope-t1"
 CAPSULE_TABLE = "capsule_fe_t1.npz"
+#: the capsule's thinning by turgor (measured, docs/inversion.md): on 90 full capsule-on-envelope
+#: FE runs the two tables in series put the II -> III onset later than the FE by
+#: 0.206 t_c s + 0.38 nm (s = p R/(E_e t_e), rms 0.46 nm about it); the cell model removes it
+THIN_S, THIN_0 = 0.206, 0.38e-9
 CAPSULE_FORWARD = "fe-capsule-t1"
 
 
@@ -113,10 +117,18 @@ class CellModel:
             raise ParameterError(f"t_c = {float(p['t_c']):.4g} m, N = {float(p['N']):.4g} "
                                  f"m^-3 with a {self.R_t * 1e9:.3g} nm tip: outside the "
                                  f"capsule table ({err})") from None
-        d_c = self._v_unit * ds
-        F = np.asarray(self.capsule.force(p, d_c), dtype=float)
+        F = np.asarray(self.capsule.force(p, self._v_unit * ds), dtype=float)
+        # turgor stretches the envelope and thins the capsule bonded on it: the full FE's
+        # II -> III onset comes earlier by THIN_S t_c s + THIN_0 (s = p R/(E_e t_e))
+        s_t = (float(p.get("p", 0.0)) * float(p.get("R", 0.0))
+               / (float(p.get("E_e", 1.0)) * float(p.get("t_e", 1.0))))
+        ds_eff = ds - THIN_S * float(p["t_c"]) * s_t - THIN_0
+        if not ds_eff > 0.5 * ds:
+            raise ParameterError(f"turgor strain p R/(E_e t_e) = {s_t:.3g}: the capsule "
+                                 "thinning correction is outside its measured range")
+        d_c = self._v_unit * ds_eff
         keep = (F > 0) & np.isfinite(F)
-        return d_c[keep], F[keep], ds
+        return d_c[keep], F[keep], ds_eff
 
     def _onto_edge(self, p: dict, coords: Mapping) -> dict:
         """``N`` and ``t_c`` pulled back onto the capsule table's edge when a finite-difference
@@ -202,7 +214,9 @@ def composition_errors(run: Mapping, cell: Mapping, c0: float, *, R_t: float = 2
     film = np.asarray(run["film_force"], dtype=float)
     on = np.nonzero(film > 0)[0]
     d_on = float(d[on[0]]) if on.size else math.inf
-    prm = {k: float(cell[k]) for k in ("t_c", "N", "p", "E_e", "R")}
+    spec = run.get("spec", {})
+    prm = {k: float(cell[k]) if k in cell else float(spec[k]) for k in ("t_c", "N", "p", "E_e",
+                                                                         "R")}
     fm = m(prm, d)
     rel = np.abs(fm / np.maximum(f, 1e-300) - 1)
     out = {"onset_fe": d_on if on.size else None}

@@ -22,8 +22,9 @@ from .synth_fe import load_runs
 LADDER = (("linear", 100), ("linear", 200), ("cubic", 200), ("cubic", 400), ("cubic", 800))
 
 
-def _time_per_curve(model, cell, n_points=300, repeats=20) -> float:
-    prm = {k: float(cell[k]) for k in ("t_c", "N", "p", "E_e", "R")}
+def _time_per_curve(model, cell, spec, n_points=300, repeats=20) -> float:
+    prm = {k: float(cell[k]) if k in cell else float(spec[k]) for k in ("t_c", "N", "p", "E_e",
+                                                                         "R")}
     d = np.linspace(1e-9, prm["t_c"] + 30e-9, n_points)
     model(prm, d)
     t0 = time.perf_counter()
@@ -58,7 +59,7 @@ def bench_cell_model(runs_path, ladder=LADDER) -> dict:
                     per[s]["worst"].append(e[s]["worst"])
             if e.get("onset_model") is not None and e.get("onset_fe") is not None:
                 onset.append(e["onset_model"] - e["onset_fe"])
-            times.append(_time_per_curve(model, cell))
+            times.append(_time_per_curve(model, cell, run["spec"]))
             if (method, n) == ("cubic", 400):
                 detail[f"{key[0]}_{key[1]:03d}"] = {**e, "cell": cell}
         for s, v in per.items():

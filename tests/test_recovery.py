@@ -1,0 +1,88 @@
+"""The recovery study machinery (afmcell.fitting.recovery, `afmcell bench recovery`) and the
+surrogate-vs-FE benchmark (`afmcell bench surrogate`) on the stored FE runs of the samples."""
+import json
+
+import numpy as np
+import pytest
+
+from afmcell.fitting import recovery
+
+from conftest import SAMPLE_CURVES
+
+
+def _row(t_c, se, true=100e-9, status="fitted"):
+    p = {"status": status, "value": t_c, "stderr": se}
+    if status == "fitted":
+        p.update(rel_error=(t_c - true) / true, covered=abs(t_c - true) <= se)
+    return {"file": "x", "truth": {"t_c": true}, "params": {"t_c": p}}
+
+
+def test_summary_counts_medians_and_coverage():
+    rows = [_row(101e-9, 2e-9), _row(97e-9, 2e-9), _row(110e-9, 20e-9), _row(104e-9, 1e-9),
+            _row(None, None, status="not_determinable")]
+    s = recovery.summarise(rows)["params"]["t_c"]
+    assert s["n_fitted"] == 4 and s["n_not_determinable"] == 1
+    assert s["median_abs_error"] == pytest.approx(np.median([0.01, 0.03, 0.10, 0.04]))
+    assert s["worst_abs_error"] == pytest.approx(0.10)
+    assert s["coverage_68"] == pytest.approx(0.5)          # 101 and 110 are covered
+    assert s["median_ok"] is True and s["coverage_ok"] is False
+    text = recovery.format_summary(recovery.summarise(rows))
+    assert "t_c" in text and "MISSED" in text
+
+
+def test_bench_recovery_cli_on_two_curves(tmp_path, capsys):
+    from afmcell.cli import cli
+    from afmcell.cli._common import run_guarded
+    from afmcell.fitting.synth import generate
+    generate(tmp_path / "c", n=1, seed=0)
+    rc = run_guarded(cli, ["bench", "recovery", str(tmp_path / "c"), "--json",
+                           "-o", str(tmp_path / "rows.json")])
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    summary = json.loads(out.out)
+    assert summary["n_curves"] == 2 and set(summary["params"]) >= {"sigma_c", "t_c", "N"}
+    rows = json.loads((tmp_path / "rows.json").read_text())["rows"]
+    assert {r["file"] for r in rows} == {"milliq_000.csv", "cacl2_000.csv"}
+
+
+def test_bench_surrogate_on_the_stored_sample_runs():
+    """The cell surrogate against the 40 stored full FE runs of the sample curves: the rows of
+    the error-vs-time table exist for both stages, errors are finite, times positive."""
+    from afmcell.fitting.surrogate_bench import bench_cell_model
+    res = bench_cell_model(SAMPLE_CURVES / "fe_runs.npz", ladder=(("cubic", 400),))
+    stages = {r["stage"]: r for r in res["rows"]}
+    assert set(stages) == {"II", "III"} and res["n_runs"] == 40
+    for r in stages.values():
+        assert 0 <= r["median"] <= r["median_of_worst"] <= r["worst"]
+        assert r["median_of_worst"] < 0.2 and r["time_per_curve_s"] > 0
+
+
+BOX_RUNS = SAMPLE_CURVES.parent / "tests" / "data" / "fe_box_runs.npz"
+
+
+@pytest.mark.slow
+def test_recovery_on_fe_made_curves_over_the_box(tmp_path):
+    """Issue 6, acceptance 1: 50 cells drawn over the recovery box (synth_fe.BOX: t_c, N, p,
+    E_e, R; two baths), their FE runs stored in tests/data (`afmcell generate --forward fe
+    --box -n 25 --seed 1`), rewritten as noisy curves (5-20 pN, tilt, double layer) and
+    fitted. Where a parameter is reported its median error meets the issue's targets, and no
+    parameter is reported wrong by more than 5 standard errors in more than 10 % of the
+    curves; what is not determined says so (docs/inversion.md has the measured table)."""
+    from afmcell.fitting import synth_fe
+    if not BOX_RUNS.exists():
+        pytest.skip("tests/data/fe_box_runs.npz is not present")
+    synth_fe.generate_fe(tmp_path, n=25, seed=1, box=True, from_runs=BOX_RUNS)
+    res = recovery.run_recovery(tmp_path)
+    s = res["summary"]["params"]
+    assert res["summary"]["n_curves"] == 50 and res["summary"]["n_errors"] == 0
+    # measured (docs/inversion.md): sigma_c 0.44 %, t_c 0.63 %, E_e 7.1 % median error where
+    # fitted; N never (Stage II within the noise up to 1e24 m^-3), p in 2 of 50
+    assert s["sigma_c"]["n_fitted"] >= 20 and s["sigma_c"]["median_abs_error"] < 0.05
+    assert s["t_c"]["n_fitted"] >= 20 and s["t_c"]["median_abs_error"] < 0.05
+    assert s["E_e"]["n_fitted"] >= 15 and s["E_e"]["median_abs_error"] < 0.10
+    assert 0.5 <= s["E_e"]["coverage_68"] <= 0.8
+    assert s["N"]["n_fitted"] + s["N"]["n_not_determinable"] == 50
+    for n in recovery.TARGETS:
+        z = [r["params"][n].get("z") for r in res["rows"] if n in r.get("params", {})
+             and r["params"][n]["status"] == "fitted" and r["params"][n].get("z") is not None]
+        assert np.mean(np.abs(z) > 5) <= 0.1 if z else True, (n, z)

@@ -38,9 +38,9 @@ MIN_POINTS = 20
 #: the FE's capsule film (fe/scenes.py DEFAULT_FILM): the model's Stage III begins at t_c - h_f,
 #: so a start at the observed onset puts t_c this much deeper
 FILM_GUESS = 4e-9
-#: the cell model's measured error against full FE runs (docs/inversion.md: the composition of
-#: the two tables against the 40 stored sample-curve runs, Stage III median 4.3 %), added to
-#: the noise in quadrature: a surrogate error must not be read as Stage III curvature
+#: the cell model's measured error against full FE runs (docs/inversion.md: the two tables in
+#: series against 90 full FE runs: Stage III median 0.5-1.4 %, about 10 % in its first nm),
+#: added to the noise in quadrature: a surrogate error must not be read as Stage III curvature
 MODEL_REL_ERROR = 0.04
 MISFIT_REDCHI = 25.0      # residual rms above 5x the noise: the model does not describe it
 #: p and E_e count as separated (by the curvature of Stage III, a second feature beside its
@@ -85,12 +85,10 @@ def contact_prior(method: str, stderr: float | None) -> dict:
     return {"lo": lo, "hi": float(DEFAULT_BOX["t_c"][1])}
 
 
-def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact=None,
-        k3=None):
+def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact=None):
     """Returns ``(parameters, models, curves, correlations, warnings)`` for the FitResult.
 
-    ``contact``: ``(method, stderr)`` of the contact point (:func:`contact_prior`); ``k3``:
-    the segmentation's Stage III slope [N/m] (the noise there is scaled by ``1 + k3/k``)."""
+    ``contact``: ``(method, stderr)`` of the contact point (:func:`contact_prior`)."""
     st = settings
     empty = ({}, {}, {}, [])
     if not st.stage23:

@@ -250,8 +250,7 @@ def fit_curve(curve: Curve, settings: FitSettings | None = None) -> FitResult:
     # --- Stages II/III: t_c, N, p, E_e (docs/inversion.md)
     p23, m23, c23, r23, w23 = _stage23_fit.run(curve=curve, settings=st, stages=stages, xr=xr,
                                                F=F, noise=noise, R_t=R_t, half_angle=alpha,
-                                               fit1=fit1, contact=(method, e_c),
-                                               k3=seg.stage3_slope)
+                                               fit1=fit1, contact=(method, e_c))
     if "gel" not in m23 and params["t_c"].status == "fitted":
         p23.pop("t_c", None)        # no Stage II/III fit ran: the model-based contact's t_c
     params.update(p23)

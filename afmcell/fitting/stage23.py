@@ -400,8 +400,8 @@ def _shifted(model):
 
 def _stage3_stiffness(model, physical, qbest, free, d, cov_q):
     """Slope [N/m] of the fitted curve over the data beyond ``t_c``, with its error."""
-    tc = physical(qbest)["t_c"]
-    sel = d > tc
+    best = physical(qbest)
+    sel = d + float(best.get("dx", 0.0)) > best["t_c"]      # beyond t_c in the model's depth
     if sel.sum() < 3:
         return None
     ds = d[sel]

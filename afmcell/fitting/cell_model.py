@@ -198,6 +198,13 @@ class CellModel:
                 "c0": self.c0, "R_t": self.R_t, "half_angle": self.half_angle}
 
 
+def run_params(cell: Mapping, spec: Mapping) -> dict:
+    """``t_c``, ``N``, ``p``, ``E_e``, ``R`` of a stored FE run: the drawn cell's, else the
+    run's scene (a sample cell does not draw ``N``)."""
+    return {k: float(cell[k]) if k in cell else float(spec[k])
+            for k in ("t_c", "N", "p", "E_e", "R")}
+
+
 def composition_errors(run: Mapping, cell: Mapping, c0: float, *, R_t: float = 20e-9,
                        half_angle: float = math.radians(15.0), min_force: float = 1e-12,
                        onset_margin: float = 3e-9, model: "CellModel | None" = None) -> dict:
@@ -214,9 +221,7 @@ def composition_errors(run: Mapping, cell: Mapping, c0: float, *, R_t: float = 2
     film = np.asarray(run["film_force"], dtype=float)
     on = np.nonzero(film > 0)[0]
     d_on = float(d[on[0]]) if on.size else math.inf
-    spec = run.get("spec", {})
-    prm = {k: float(cell[k]) if k in cell else float(spec[k]) for k in ("t_c", "N", "p", "E_e",
-                                                                         "R")}
+    prm = run_params(cell, run.get("spec", {}))
     fm = m(prm, d)
     rel = np.abs(fm / np.maximum(f, 1e-300) - 1)
     out = {"onset_fe": d_on if on.size else None}

@@ -16,7 +16,6 @@ from the image (batch manifest). Nothing here changes a fit: it reads the result
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from pathlib import Path
@@ -44,14 +43,12 @@ def _truth_values(truth: dict) -> dict:
 def fit_one(path: Path, *, use_radius: bool = True, settings: FitSettings | None = None) -> dict:
     """One curve: truth, the fitted parameters, and their errors (a dict, JSON-ready)."""
     from .pipeline import fit_file
+    from .synth import load_truth
     path = Path(path)
-    truth = json.loads(path.with_suffix("").with_suffix(".truth.json").read_text()) \
-        if path.with_suffix(".truth.json").exists() else \
-        json.loads((path.parent / (path.stem + ".truth.json")).read_text())
-    tv = _truth_values(truth)
+    tv = _truth_values(load_truth(path))
     st = settings or FitSettings()
     if use_radius and "R" in tv:
-        st = FitSettings(**{**st.__dict__, "cell_radius": tv["R"]})
+        st = st.with_(cell_radius=tv["R"])
     row = {"file": path.name, "truth": tv, "params": {}}
     t0 = time.perf_counter()
     try:

@@ -16,15 +16,15 @@ import time
 
 import numpy as np
 
-from .cell_model import CellModel, composition_errors, load_capsule_table, load_envelope_table
+from .cell_model import (CellModel, composition_errors, load_capsule_table,
+                         load_envelope_table, run_params)
 from .synth_fe import load_runs
 
 LADDER = (("linear", 100), ("linear", 200), ("cubic", 200), ("cubic", 400), ("cubic", 800))
 
 
 def _time_per_curve(model, cell, spec, n_points=300, repeats=20) -> float:
-    prm = {k: float(cell[k]) if k in cell else float(spec[k]) for k in ("t_c", "N", "p", "E_e",
-                                                                         "R")}
+    prm = run_params(cell, spec)
     d = np.linspace(1e-9, prm["t_c"] + 30e-9, n_points)
     model(prm, d)
     t0 = time.perf_counter()

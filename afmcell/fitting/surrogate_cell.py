@@ -51,12 +51,13 @@ def fe_forward(params: Mapping, depth, *, geometry: str = "sphere", mesh="coarse
             k not in ("geometry", "mesh", "solver", "depth", "steps", "wall_limit")}
     spec = scenes.SceneSpec(**phys, geometry=geometry, depth=dmax, steps=int(steps), mesh=mesh,
                             solver=solver, wall_limit=float(wall_limit))
-    for change in (None, *retry):
+    attempts = [spec] + [spec.with_(**change) for change in retry]
+    for k, attempt in enumerate(attempts):
         try:
-            dd, ff = _cached_run(scenes, spec if change is None else spec.with_(**change), cache)
+            dd, ff = _cached_run(scenes, attempt, cache)
             break
         except ConvergenceError:
-            if change is (retry[-1] if retry else None):
+            if k == len(attempts) - 1:
                 raise
     return PchipInterpolator(dd, ff)(depth)
 

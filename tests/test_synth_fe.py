@@ -87,3 +87,13 @@ def test_box_cells_stay_inside_the_box_and_the_strain_limit():
         for k, (lo, hi, _) in synth_fe.BOX.items():
             assert lo <= c[k] <= hi
         assert c["p"] * c["R"] / (c["E_e"] * 26e-9) <= synth_fe.BOX_STRAIN_MAX
+
+
+def test_a_file_that_is_no_runs_file_is_a_clear_error(tmp_path):
+    from afmcell.errors import InputError
+    from afmcell.fitting.cell_model import capsule_table_path
+    with pytest.raises(InputError, match="not an afmcell FE-runs file"):
+        synth_fe.load_runs(capsule_table_path())
+    (tmp_path / "x.npz").write_bytes(b"not a zip")
+    with pytest.raises(InputError, match="not an afmcell FE-runs file"):
+        synth_fe.load_runs(tmp_path / "x.npz")

@@ -197,6 +197,9 @@ def load_runs(path) -> dict:
     try:
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
+            if not (isinstance(meta, list) and all(isinstance(m, dict) and "key" in m
+                                                    for m in meta)):
+                raise ValueError("its metadata is not a list of FE runs")
             out = {}
             for m in meta:
                 cname, i = m["key"].rsplit("_", 1)

@@ -125,3 +125,64 @@ def test_too_short_step_is_not_stage3():
     x, F = _step_curve(4e-9)
     s = segment(x, F, 10e-12)
     assert not s.stage("III").present
+
+
+def _cantilever_curve(k3, length, *, k_c=0.08, curvature=0.0, seed=0, sigma=10e-12,
+                      t_c=150e-9, dz=1.5e-9):
+    """A curve as a cantilever records it: uniform steps ``dz`` of the base height ``z``, the
+    separation ``x = z + F/k_c`` (the deflection takes most of the height once the tip is on
+    the envelope) and deflection noise in both. Stage II: a few pN; Stage III from ``x = -t_c``
+    with slope ``k3`` (growing by ``curvature`` x k3 over ``length``) to ``k3 length``."""
+    rng = np.random.default_rng(seed)
+    xf = np.linspace(600e-9, -(t_c + length), 200001)
+    d = np.clip(-xf - t_c, 0.0, None)
+    w = 0.2e-9
+    ramp = w * np.logaddexp(0.0, d / w) if curvature == 0 else d
+    F_true = 5e-12 * np.clip(-xf, 0, None) / t_c + k3 * (ramp + 0.5 * curvature * d ** 2
+                                                          / length)
+    z_true = xf - F_true / k_c
+    z = np.arange(z_true[0], z_true[-1], -dz)
+    F = np.interp(-z, -z_true, F_true) + rng.normal(0.0, sigma, z.size)
+    return z + F / k_c, F
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_short_stage3_found_on_the_raw_points(seed):
+    """A stiff cell: 4 nm of Stage III at 0.8 N/m hold ~40 cantilever points but only 2-3 cells
+    of the grid of the median spacing; the raw-point pass finds it, its onset within 0.5 nm
+    and its slope within 5 % (the raw-point pass is what finds it: the grid alone does not)."""
+    x, F = _cantilever_curve(0.8, 4e-9, seed=seed)
+    s = segment(x, F, 10e-12)
+    s3 = s.stage("III")
+    assert s3.present, s.notes
+    assert "raw points" in s.notes[0]
+    assert abs(s3.start.value - (-150e-9)) < 0.5e-9
+    assert s.stage3_slope == pytest.approx(0.8, rel=0.05)
+    assert 0 < s.stage3_slope_stderr < 0.05 * 0.8
+    assert abs(s.stage3_slope - 0.8) < 4 * s.stage3_slope_stderr
+
+
+def test_short_curving_deep_part_is_not_stage3():
+    """The same short deep part whose slope doubles over it: not a linear envelope response."""
+    x, F = _cantilever_curve(0.5, 4e-9, curvature=1.5, sigma=2e-12)
+    s = segment(x, F, 2e-12)
+    assert not s.stage("III").present
+    assert "curving" in s.stage("III").reason
+
+
+def test_raw_point_pass_rejects_a_shallow_hertz_indentation():
+    """A smooth, shallow Hertz indentation (a stiff sample under a sharp tip, slope ~
+    sqrt(depth), 20 nm deep, 3.5 nN) with the same dense deep sampling: the raw-point pass
+    finds no straight steep step in it (the slope grows across the deep part)."""
+    from afmcell.preprocess.segment import _stage3_short
+    rng = np.random.default_rng(3)
+    k_c, E, R = 0.08, 6e6, 20e-9
+    xf = np.linspace(300e-9, -20e-9, 100001)
+    d = np.clip(-xf, 0.0, None)
+    F_true = 4 / 3 * E / (1 - 0.25) * math.sqrt(R) * d ** 1.5
+    z_true = xf - F_true / k_c
+    z = np.arange(z_true[0], z_true[-1], -1.5e-9)
+    F = np.interp(-z, -z_true, F_true) + rng.normal(0.0, 10e-12, z.size)
+    assert F.max() > 3e-9
+    present, *_, why = _stage3_short(z + F / k_c, F, 10e-12, SegmentOptions())
+    assert not present and "curving" in why

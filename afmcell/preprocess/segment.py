@@ -76,6 +76,9 @@ class SegmentOptions:
     stage3_min_length: float = 20e-9   # m, shortest Stage III accepted ...
     stage3_min_length_steep: float = 6e-9   # m ... unless it is a steep step (below)
     stage3_steep_ratio: float = 10.0   # step: final slope >= this x the slope one window before
+    stage3_short_window: float = 40e-9  # m, deep part re-examined on the raw points (below)
+    stage3_min_points: int = 12        # raw points a short steep Stage III must hold
+    stage3_min_rise: float = 20.0      # ... and its force rise, in units of the noise
     debye_length: float | None = None  # m: if given, lambda is fixed in the contact fit
     plateau_drop: float = 0.4      # Stage I: slope after contact below this fraction of before
     post_contact_linear: bool = False  # fit a linear post-contact term (else quadratic only)
@@ -174,6 +177,95 @@ def _stage3(xg, Fg, k, step, opts, noise):
     return True, x3, err, (k_lin, k_err), (f"Stage III slope {k_lin:.4g} +- {k_err:.2g} N/m "
                                            f"(deeper half; local {k_deep:.4g}, near the onset "
                                            f"{k_mid:.4g})")
+
+
+def _hinge(x, F, x3):
+    """Continuous broken line through (x, F) with its knee at ``x3``: ``a + k (x3 - x)`` for
+    ``x <= x3`` (Stage III), ``a - s (x - x3)`` beyond (the end of Stage II); least squares.
+    Returns ``(a, k, s, ssr)``."""
+    d = x3 - x
+    M = np.vstack([np.ones_like(x), np.where(d > 0, d, 0.0), np.where(d < 0, d, 0.0)]).T
+    coef, *_ = np.linalg.lstsq(M, F, rcond=None)
+    r = M @ coef - F
+    return float(coef[0]), float(coef[1]), float(coef[2]), float(r @ r)
+
+
+def _stage3_short(x, F, noise, opts):
+    """A Stage III too short for the uniform grid, looked for on the raw points.
+
+    On a stiff cell the envelope takes the tip to the trigger force within a few nm of
+    separation, yet the cantilever records tens of points there (the separation step shrinks
+    by ``k_c / (k_c + k_III)``); averaged onto the grid of the median spacing they are a
+    handful of cells. Here the deepest ``stage3_short_window`` of raw points is fitted with a
+    broken line (:func:`_hinge`, knee scanned over the raw separations, then refined). Stage
+    III is accepted if it holds ``stage3_min_points`` raw points, its force rises by
+    ``stage3_min_rise`` x the noise, it is a steep step (slope >= ``stage3_steep_ratio`` x the
+    slope of the part before the knee, and that part's slope significant or not), and it is
+    straight (a quadratic through its points changes the slope by <= ``stage3_flatness``).
+    Returns ``(present, x3, err, (k, k_err), note)`` like :func:`_stage3`.
+    """
+    order = np.argsort(-x, kind="stable")
+    x, F = x[order], F[order]
+    sel = x <= x[-1] + opts.stage3_short_window
+    xs, Fs = x[sel], F[sel]
+    m_min = opts.stage3_min_points
+    if xs.size < 2 * m_min:
+        return False, None, None, None, "too few raw points in the deep part"
+    cand = np.unique(xs[m_min:-m_min])
+    if cand.size == 0:
+        return False, None, None, None, "too few raw points in the deep part"
+    ssr = np.array([_hinge(xs, Fs, c)[3] for c in cand])
+    j = int(np.argmin(ssr))
+    lo, hi = cand[max(j - 1, 0)], cand[min(j + 1, cand.size - 1)]
+    from scipy.optimize import minimize_scalar
+    if hi > lo:
+        r = minimize_scalar(lambda c: _hinge(xs, Fs, c)[3], bounds=(lo, hi), method="bounded",
+                            options={"xatol": 1e-13})
+        x3 = float(r.x)
+    else:
+        x3 = float(cand[j])
+    a, k, s2, _ = _hinge(xs, Fs, x3)
+    in3 = xs <= x3
+    n3 = int(in3.sum())
+    length = x3 - float(xs[-1])
+    rise = k * length
+    pre = ~in3
+    sxx_pre = float(np.sum((xs[pre] - xs[pre].mean()) ** 2)) if pre.sum() > 2 else 0.0
+    s_err = noise / math.sqrt(sxx_pre) if sxx_pre > 0 else math.inf
+    k_before = max(abs(s2), 2.0 * s_err)
+    if n3 < m_min or not rise >= opts.stage3_min_rise * noise:
+        return False, None, None, None, (
+            f"short deep part ({length * 1e9:.3g} nm, {n3} raw points, force rise "
+            f"{max(rise, 0.0) / noise:.3g} x noise): no resolved envelope response")
+    if not k >= opts.stage3_steep_ratio * k_before:
+        return False, None, None, None, (
+            f"the deep part is only {length * 1e9:.3g} nm long and not a steep step (slope "
+            f"{k:.3g} N/m against {k_before:.3g} N/m before it): no resolved envelope response")
+    x3s, F3s = xs[in3], Fs[in3]
+    # the knee is rounded (two springs in series): the flatness test, as on the grid, uses the
+    # deepest 80 % of the stage only
+    deep3 = slice(n3 - max(int(0.8 * n3), 6), None)
+    xq, Fq = x3s[deep3] - x3, F3s[deep3]
+    q, cov = np.polyfit(xq, Fq, 2, cov="unscaled")
+    span = float(xq[0] - xq[-1])
+    change = abs(2 * q[0] * span) / max(k, 1e-30)
+    # the curvature's own noise: the scatter about the parabola (the deflection noise enters
+    # the separation too, so it exceeds the force noise by about k / k_c), not less than noise
+    res = Fq - np.polyval(q, xq)
+    s_r = max(noise, math.sqrt(float(res @ res) / max(xq.size - 3, 1)))
+    change_err = 2 * span * s_r * math.sqrt(max(cov[0, 0], 0.0)) / max(k, 1e-30)
+    if change - 2 * change_err > opts.stage3_flatness:
+        return False, None, None, None, (
+            f"force still curving at the deepest point (slope changes {change:.0%} +- "
+            f"{change_err:.0%} over the last {span * 1e9:.3g} nm): the tip does not reach a linear envelope response")
+    sxx = float(np.sum((x3s - x3s.mean()) ** 2))
+    k_err = s_r / math.sqrt(sxx)
+    # the knee's error: where the Stage III line meets the level before it, shifted by the
+    # line's intercept error at the knee (noise / sqrt(n3), as for a line's centroid value)
+    err = math.hypot(s_r / math.sqrt(n3) / k, length / n3)
+    return True, x3, err, (k, k_err), (
+        f"Stage III slope {k:.4g} +- {k_err:.2g} N/m (short steep Stage III: {length * 1e9:.3g}"
+        f" nm, {n3} raw points, broken-line fit on the raw points)")
 
 
 def _onset(xg, Fg, sg, opts, stop):
@@ -345,6 +437,12 @@ def segment(separation, force, noise_rms, *, options: SegmentOptions | None = No
 
     # Stage III
     p3, x3, e3, k3, note3 = _stage3(xg, Fg, k, step, opts, float(noise_rms))
+    if not p3 and ("too few points" in note3 or "only" in note3):
+        short = _stage3_short(x, F, float(noise_rms), opts)
+        if short[0]:
+            p3, x3, e3, k3, note3 = short
+        else:
+            note3 = f"{note3}; on the raw points: {short[4]}"
     notes.append(note3)
     i3 = int(np.searchsorted(-xg, -x3)) if p3 else n
 

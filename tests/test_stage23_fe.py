@@ -229,6 +229,17 @@ def test_refine_fe_reports_the_change(cacl2, monkeypatch):
     assert set(ref["refined_best"]) == {"t_c", "N", "p", "E_e"}
 
 
+def test_refine_fe_skipped_with_a_warning_when_t_c_is_not_determined():
+    """A CaCl2 sample curve (no Stage I, Stage II in the noise: t_c not determined): ``--refine
+    fe`` has no optimum to polish; it says so instead of running (or silently skipping) the FE."""
+    from afmcell.fitting.pipeline import fit_file
+    from conftest import SAMPLE_CURVES
+    r = next(fit_file(SAMPLE_CURVES / "cacl2" / "cacl2_000.csv", FitSettings(refine="fe")))
+    assert r.parameters["t_c"].status == "not_determinable"
+    assert "refine" not in r.models
+    assert any("--refine fe not run" in w for w in r.warnings)
+
+
 # --------------------------------------------------------------------------- pipeline / CLI
 
 def test_fix_and_prior_settings_parse_units():

@@ -157,6 +157,9 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
                       double_layer=dl, other_params={"R": R},
                       contact=prior, noise_scale=scale, max_nfev=int(st.refine_max_nfev),
                       warnings=warnings)
+    elif st.refine == "fe":
+        warnings.append("--refine fe not run: t_c is not determined by the surrogate fit, so "
+                        "there is no optimum to polish (fix t_c to refine the others)")
     gel = res.models["gel"]
     gel.update(model.describe(), cell_radius=R, cell_radius_source=R_src, c0_source=c0_src,
                double_layer_after_contact=F_dl0, held_at_table1=held)

@@ -179,6 +179,11 @@ def _stage3(xg, Fg, k, step, opts, noise):
                                            f"{k_mid:.4g})")
 
 
+#: the reasons of :func:`_stage3` that say the deep part is too short for the grid: the raw
+#: points are then looked at (:func:`_stage3_short`)
+_TOO_SHORT = ("too few points beyond the half-slope point", "the near-linear deep part is only")
+
+
 def _hinge(x, F, x3):
     """Continuous broken line through (x, F) with its knee at ``x3``: ``a + k (x3 - x)`` for
     ``x <= x3`` (Stage III), ``a - s (x - x3)`` beyond (the end of Stage II); least squares.
@@ -200,8 +205,9 @@ def _stage3_short(x, F, noise, opts):
     broken line (:func:`_hinge`, knee scanned over the raw separations, then refined). Stage
     III is accepted if it holds ``stage3_min_points`` raw points, its force rises by
     ``stage3_min_rise`` x the noise, it is a steep step (slope >= ``stage3_steep_ratio`` x the
-    slope of the part before the knee, and that part's slope significant or not), and it is
-    straight (a quadratic through its points changes the slope by <= ``stage3_flatness``).
+    slope of the part before the knee, or 10 x twice that slope's error), and it is straight:
+    a quadratic through its deepest 80 % changes the slope by at most ``stage3_flatness`` plus
+    twice that change's error (from the scatter about the quadratic).
     Returns ``(present, x3, err, (k, k_err), note)`` like :func:`_stage3`.
     """
     order = np.argsort(-x, kind="stable")
@@ -257,7 +263,8 @@ def _stage3_short(x, F, noise, opts):
     if change - 2 * change_err > opts.stage3_flatness:
         return False, None, None, None, (
             f"force still curving at the deepest point (slope changes {change:.0%} +- "
-            f"{change_err:.0%} over the last {span * 1e9:.3g} nm): the tip does not reach a linear envelope response")
+            f"{change_err:.0%} over the last {span * 1e9:.3g} nm): the tip does not reach a "
+            "linear envelope response")
     sxx = float(np.sum((x3s - x3s.mean()) ** 2))
     k_err = s_r / math.sqrt(sxx)
     # the knee's error: where the Stage III line meets the level before it, shifted by the
@@ -437,7 +444,7 @@ def segment(separation, force, noise_rms, *, options: SegmentOptions | None = No
 
     # Stage III
     p3, x3, e3, k3, note3 = _stage3(xg, Fg, k, step, opts, float(noise_rms))
-    if not p3 and ("too few points" in note3 or "only" in note3):
+    if not p3 and note3.startswith(_TOO_SHORT):
         short = _stage3_short(x, F, float(noise_rms), opts)
         if short[0]:
             p3, x3, e3, k3, note3 = short

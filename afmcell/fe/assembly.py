@@ -161,6 +161,8 @@ class Assembler:
             for term in self.extra_terms:
                 energy += term(u, R, data, mode)
         self.timings.assembly += time.perf_counter() - t0
+        key = f"assemble_mode{mode}"
+        self.timings.other[key] = self.timings.other.get(key, 0) + 1
         return Assembled(energy, R if mode >= 1 else None, data if mode >= 2 else None,
                          int(status), int(bad), float(self._jmin[0]) if status == 0 else np.nan)
 

@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ConvergenceError, ParameterError
-from .assembly import Assembler, Constraints
+from .assembly import Assembled, Assembler, Constraints
 from .contact import Contact, Tip
 from .linsolve import get_solver
 from .newton import Evaluation, NewtonOptions, newton
@@ -81,6 +81,7 @@ class IndentResult:
     problem: object = None           # the Problem (contact multipliers etc.), if keep_u
     mesh: object = None              # the final mesh (a rezoned one if rezoning ran)
     rezones: list = field(default_factory=list)  # (depth, force before, force after, info)
+    counts: dict = field(default_factory=dict)   # element-kernel calls by mode, factorisations
 
     @property
     def converged(self) -> bool:
@@ -130,9 +131,33 @@ class Problem:
         self.cons = Constraints(self.asm.pattern, np.concatenate(fixed))
         self.contact_on = False
         self.t_contact = 0.0
+        self._cache = None               # (u, pressure, Assembled) of the last mode-2 assembly
+
+    def _elements(self, u, mode):
+        """Element (+ pressure) assembly at ``u``; mode 2 results are kept for one state.
+
+        The driver evaluates the same state several times with the tangent: after every
+        multiplier update (the elements do not change, the contact does) and for the next
+        increment's penalty (``tangent_diag``). The kept arrays are returned as copies (the
+        contact and the constraints add to them in place), so the result is bit-identical.
+        """
+        p = self.pressure.p if self.pressure is not None else 0.0
+        c = self._cache
+        if mode == 2 and c is not None and c[1] == p and np.array_equal(c[0], u):
+            a = c[2]
+            o = self.asm.timings.other
+            o["assemble_cached"] = o.get("assemble_cached", 0) + 1
+            return Assembled(a.energy, a.R.copy(), a.data.copy(), a.status, a.bad_element,
+                             a.jmin)
+        a = self.asm.assemble(u, mode)
+        if mode == 2 and a.status == 0:
+            self._cache = (u.copy(), p, a)
+            return Assembled(a.energy, a.R.copy(), a.data.copy(), a.status, a.bad_element,
+                             a.jmin)
+        return a
 
     def evaluate(self, u, mode):
-        a = self.asm.assemble(u, mode)
+        a = self._elements(u, mode)
         if a.status != 0:
             return Evaluation(np.inf, a.R, a.data, a.status, np.nan, 0.0, a.bad_element)
         e, f = a.energy, 0.0
@@ -181,11 +206,12 @@ class Problem:
 
     def tangent_diag(self, u) -> np.ndarray:
         """Diagonal of the element (+pressure) tangent at ``u``, no contact, no constraints."""
-        on = self.contact_on
-        self.contact_on = False
-        a = self.asm.assemble(u, 2)
-        self.contact_on = on
-        return a.data[self.asm.pattern.diag]
+        return self._elements(u, 2).data[self.asm.pattern.diag]
+
+
+def _add_counts(dst: dict, src: dict, sign: int) -> None:
+    for k, v in src.items():
+        dst[k] = dst.get(k, 0) + sign * v
 
 
 def smallest_eigenvalues(problem: Problem, ev: Evaluation, k: int = 4):
@@ -266,7 +292,7 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
     eig = []
     rezones = []
     d_rz = 0.0
-    t_acc = {"assembly": 0.0, "factorisation": 0.0, "contact": 0.0}
+    t_acc = {"assembly": 0.0, "factorisation": 0.0, "contact": 0.0, "counts": {}}
 
     def solve_at(ut, evp, dn):
         """Newton + Uzawa updates at tip depth ``dn``: (ok, u, ev, status, iterations, k_al)."""
@@ -328,6 +354,7 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
             t_acc["assembly"] += timings.assembly
             t_acc["factorisation"] += timings.factorisation
             t_acc["contact"] += pb.t_contact
+            _add_counts(t_acc["counts"], timings.other, 1)
             if ok:
                 break
             warnings.append(f"rezoning at depth {d:.4g} m (x{scale:g}): re-equilibration "
@@ -341,6 +368,8 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
         t_acc["assembly"] += old[2].assembly - timings.assembly
         t_acc["factorisation"] += old[2].factorisation - timings.factorisation
         t_acc["contact"] += old[0].t_contact - pb.t_contact
+        _add_counts(t_acc["counts"], old[2].other, 1)
+        _add_counts(t_acc["counts"], timings.other, -1)
         mesh, u = new_mesh, ut
         u_prev, d_prev = u, d            # no predictor across a rezone
         info.update(force_after=ev.force, iterations=n_it, scale=scale)
@@ -436,6 +465,7 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
            "factorisation": timings.factorisation + t_acc["factorisation"],
            "contact": pb.t_contact + t_acc["contact"], "total": total}
     tim["overhead"] = total - tim["assembly"] - tim["factorisation"] - tim["contact"]
+    counts = {k: v + t_acc["counts"].get(k, 0) for k, v in timings.other.items()}
     if opts.measure_ratio and iters > 0:
         # one bare factorisation + solve of the same (last) matrix, against one Newton iteration
         evb = pb.evaluate(u, 2)
@@ -451,4 +481,4 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
                         float(jmin), tim, {k: np.array(v) for k, v in path.items()}, eig,
                         z_surf, pb.asm.ndof, int(mesh.elems.shape[0]),
                         u if keep_u else None, warnings, pb if keep_u else None, mesh,
-                        rezones)
+                        rezones, counts)

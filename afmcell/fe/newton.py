@@ -65,6 +65,12 @@ class NewtonOptions:
     residual_accept: float = 0.5  # also accept a step that cuts the residual by this factor
     chord: int = 0              # chord steps allowed per factorisation (0: full Newton)
     chord_rate: float = 0.1     # a chord step must cut the residual by this factor
+    # stop at once (reason "ascent direction") when the Newton step does not descend
+    # (R . du >= 0: the tangent is indefinite there). The line search cannot succeed then
+    # except by the residual test; measured (docs/fe_bench.md, session 4), every such call of
+    # the default runs failed after its 12 trials, and those trials were 45 % of all
+    # evaluations. False: search anyway.
+    ascent_abort: bool = True
 
 
 def _last_factor(factorize, A):
@@ -138,10 +144,13 @@ def newton(evaluate, u, constraints, factorize, *, opts: NewtonOptions = NewtonO
         since = opts.chord
         if timings is not None:
             timings.factorisation += time.perf_counter() - t0
+            timings.other["factorisations"] = timings.other.get("factorisations", 0) + 1
         if not np.all(np.isfinite(du)):
             return u, ev, status(False, it, rn, tol, reason="non-finite step")
         du[constraints.fixed] = 0.0
         slope = float(ev.R @ du)
+        if slope >= 0.0 and opts.ascent_abort:
+            return u, ev, status(False, it, rn, tol, reason="ascent direction")
         phi0 = ev.energy
         noise = opts.energy_noise * (abs(phi0) + 1e-300)
         s = 1.0

@@ -263,6 +263,7 @@ class SimResult:
     u: np.ndarray | None = None
     nodes: np.ndarray | None = None
     elems: np.ndarray | None = None
+    counts: dict = field(default_factory=dict)   # kernel calls by mode, factorisations
 
     @property
     def converged(self) -> bool:
@@ -299,6 +300,7 @@ class SimResult:
                 "failed_increments": self.failed_increments, "min_J": f(self.min_J),
                 "wall_time_s": f(self.wall_time),
                 "timings_s": {k: f(v) for k, v in self.timings.items()},
+                "counts": {k: int(v) for k, v in self.counts.items()},
                 "status": self.status, "converged": self.converged,
                 "depth_reached_m": f(self.depth_reached),
                 "turgor_apex_displacement_m": f(self.turgor_apex_displacement),
@@ -386,7 +388,7 @@ def simulate(spec: SceneSpec, *, progress=None, keep_u: bool = True) -> SimResul
                      res.increments, res.newton_iterations, res.failed_increments, res.min_J,
                      timings, m.summary(), wall, u_turgor, res.path,
                      list(res.warnings), res.u,
-                     (res.mesh or m).nodes, (res.mesh or m).elems)
+                     (res.mesh or m).nodes, (res.mesh or m).elems, dict(res.counts))
 
 
 def _turgor_failure(spec: SceneSpec, err) -> None:

@@ -302,19 +302,29 @@ def gel_axi(prm, frr, frz, fzr, fzz, ftt, tau, D):
     tangent ``D`` (same order, engineering shear: D[3, 3] = n - J f'). Returns (W', J', status)
     with W' the energy per swollen volume (up to a constant) and the status codes above.
     """
+    W, Jp, st, k1, k2 = gel_axi_lm(prm, frr, frz, fzr, fzz, ftt, tau)
+    if st == GEL_OK or st == GEL_NONFINITE_OUTPUT:
+        _isotropic_tangent(D, k1, k2)
+    return W, Jp, st
+
+
+@njit(**JIT)
+def gel_axi_lm(prm, frr, frz, fzr, fzz, ftt, tau):
+    """:func:`gel_axi` with the tangent as its two scalars: returns (W', J', status, k1, k2),
+    ``D = _isotropic_tangent(k1, k2)`` (k1 = J f' + J^2 f'', k2 = n - J f', both x kT/v_w/lam0^3)."""
     nv, chi, a, c, lam0, scale = prm[0], prm[1], prm[2], prm[3], prm[4], prm[5]
     if not (np.isfinite(frr) and np.isfinite(frz) and np.isfinite(fzr) and np.isfinite(fzz)
             and np.isfinite(ftt)):
-        return np.nan, np.nan, GEL_NONFINITE_INPUT
+        return np.nan, np.nan, GEL_NONFINITE_INPUT, 0.0, 0.0
     J2 = frr * fzz - frz * fzr
     Jp = J2 * ftt
     if not (Jp > 0.0 and ftt > 0.0):
-        return np.nan, Jp, GEL_INVERTED
+        return np.nan, Jp, GEL_INVERTED, 0.0, 0.0
     l2 = lam0 * lam0
     J = l2 * lam0 * Jp
     Jm1 = J - 1.0
     if not Jm1 > 0.0:
-        return np.nan, Jp, GEL_DRY
+        return np.nan, Jp, GEL_DRY, 0.0, 0.0
     pi, dpi, fv = _gel_vol(J, Jm1, chi, a, c)
     s3 = scale / (l2 * lam0)
     Jpi = J * pi
@@ -329,12 +339,11 @@ def gel_axi(prm, frr, frz, fzr, fzz, ftt, tau, D):
     tau[1] = mun * (bzz - 1.0) + jf1
     tau[2] = mun * (btt - 1.0) + jf1
     tau[3] = mun * l2 * (frr * fzr + frz * fzz)
-    _isotropic_tangent(D, k1, k2)
     W = s3 * (0.5 * nv * (brr + bzz + btt - 3.0 - 2.0 * np.log(J)) + fv)
     if not (np.isfinite(W) and np.isfinite(tau[0]) and np.isfinite(tau[1])
-            and np.isfinite(tau[2]) and np.isfinite(D[0, 0])):
-        return W, Jp, GEL_NONFINITE_OUTPUT
-    return W, Jp, GEL_OK
+            and np.isfinite(tau[2]) and np.isfinite(k1 + 2.0 * k2)):
+        return W, Jp, GEL_NONFINITE_OUTPUT, k1, k2
+    return W, Jp, GEL_OK, k1, k2
 
 
 @njit(**JIT)
@@ -392,25 +401,26 @@ TWO_PI = 2.0 * np.pi
 
 
 @njit(**JIT)
-def _material(code, props, frr, frz, fzr, fzz, ftt, tau, D):
-    """Energy per reference volume, Kirchhoff stress ``tau`` (rr, zz, tt, rz), tangent ``D``.
+def _material_lm(code, props, frr, frz, fzr, fzz, ftt, tau):
+    """Energy per reference volume and Kirchhoff stress ``tau`` (rr, zz, tt, rz); the tangent
+    as its two scalars, ``D = _isotropic_tangent(lam, mu)``.
 
-    Returns (W, J, status); status 0 ok, 1 inverted (J <= 0), 2 past the dry barrier.
+    Returns (W, J, status, lam, mu); status 0 ok, 1 inverted (J <= 0), 2 past the dry barrier.
     """
     J2 = frr * fzz - frz * fzr
     J = J2 * ftt
     if not (J > 0.0 and ftt > 0.0 and J2 > 0.0):
-        return np.inf, J, 1
+        return np.inf, J, 1, 0.0, 0.0
+    if code == MAT_GEL:  # Section 1 (H3): prm = (n, chi, a, c, lambda0, kT/v_w), W_ref
+        W, Jp, st, k1, k2 = gel_axi_lm(props, frr, frz, fzr, fzz, ftt, tau)
+        if st != 0:
+            return np.inf, Jp, 1 if st == GEL_INVERTED else 2, 0.0, 0.0
+        return W - props[6], Jp, 0, k1, k2
+    # MAT_NEOHOOKE
     brr = frr * frr + frz * frz
     bzz = fzr * fzr + fzz * fzz
     brz = frr * fzr + frz * fzz
     btt = ftt * ftt
-    if code == MAT_GEL:  # Section 1 (H3): prm = (n, chi, a, c, lambda0, kT/v_w), W_ref
-        W, Jp, st = gel_axi(props, frr, frz, fzr, fzz, ftt, tau, D)
-        if st != 0:
-            return np.inf, Jp, 1 if st == GEL_INVERTED else 2
-        return W - props[6], Jp, 0
-    # MAT_NEOHOOKE
     lam = props[0]
     mun = props[1]
     lnJ = np.log(J)
@@ -422,10 +432,16 @@ def _material(code, props, frr, frz, fzr, fzz, ftt, tau, D):
     tau[1] = mun * (bzz - 1.0) + jf1
     tau[2] = mun * (btt - 1.0) + jf1
     tau[3] = mun * brz
-    lam_e = jf1 + jf2
-    mu_e = mun - jf1
-    _isotropic_tangent(D, lam_e, mu_e)
-    return W, J, 0
+    return W, J, 0, jf1 + jf2, mun - jf1
+
+
+@njit(**JIT)
+def _material(code, props, frr, frz, fzr, fzz, ftt, tau, D):
+    """:func:`_material_lm` with the 4x4 Voigt tangent ``D`` written out: (W, J, status)."""
+    W, J, st, lam, mu = _material_lm(code, props, frr, frz, fzr, fzz, ftt, tau)
+    if st == 0:
+        _isotropic_tangent(D, lam, mu)
+    return W, J, st
 
 
 @njit(**JIT)
@@ -445,19 +461,37 @@ def elements_kernel(X, u, elems, mat, mcode, mprops, N, dN, w, emap, R, data, mo
     (Kirchhoff stress, spatial tangent, spatial B with the hoop term N / r), which is the
     same discrete operator as the nominal-stress form. ``mode``: 0 energy, 1 + residual,
     2 + tangent. ``jmin[0]`` receives the minimum J; returns (energy, status, bad element).
+
+    Both materials' spatial tangents are isotropic, ``D = lam 1 (x) 1 + mu (2 I)`` on the
+    normal block and ``mu`` in shear, so ``B^T D B`` is formed per node pair (a, b >= a) from
+    the two scalars as the 2x2 block (rr, rz; zr, zz), with the geometric stiffness folded in:
+    about 2.5x fewer operations than the dense 4x18 product ``B^T D B`` it replaced (the same
+    operator, equal to round-off: tests/test_fe_kernel_blocks.py compares it with that product).
     """
     m = elems.shape[0]
     ngp = w.shape[0]
     xe = np.empty((9, 2))
     ue = np.empty((9, 2))
     dNdX = np.empty((9, 2))
-    dNdx = np.empty((9, 2))
-    B = np.zeros((4, 18))
-    DB = np.empty((4, 18))
+    xs = np.empty(9)        # d N_a / dr (current), d N_a / dz, N_a / r, and premultiplied
+    ys = np.empty(9)
+    ns = np.empty(9)
+    ss = np.empty(9)
+    c_a1 = np.empty(9)
+    c_a2 = np.empty(9)
+    c_p = np.empty(9)
+    c_q = np.empty(9)
+    c_s = np.empty(9)
+    c_mx = np.empty(9)
+    c_my = np.empty(9)
+    c_z1 = np.empty(9)
+    c_z2 = np.empty(9)
     tau = np.empty(4)
-    D = np.empty((4, 4))
     fe = np.empty(18)
-    Ke = np.empty((18, 18))
+    Krr = np.empty((9, 9))
+    Krz = np.empty((9, 9))
+    Kzr = np.empty((9, 9))
+    Kzz = np.empty((9, 9))
     energy = 0.0
     jm = np.inf
     for e in range(m):
@@ -472,7 +506,10 @@ def elements_kernel(X, u, elems, mat, mcode, mprops, N, dN, w, emap, R, data, mo
         if mode >= 1:
             fe[:] = 0.0
         if mode >= 2:
-            Ke[:, :] = 0.0
+            Krr[:, :] = 0.0
+            Krz[:, :] = 0.0
+            Kzr[:, :] = 0.0
+            Kzz[:, :] = 0.0
         for g in range(ngp):
             j00 = 0.0
             j01 = 0.0
@@ -506,7 +543,7 @@ def elements_kernel(X, u, elems, mat, mcode, mprops, N, dN, w, emap, R, data, mo
                 fzr += ue[a, 1] * dNdX[a, 0]
                 fzz += ue[a, 1] * dNdX[a, 1]
             ftt = 1.0 + ur / R0
-            W, J, st = _material(code, props, frr, frz, fzr, fzz, ftt, tau, D)
+            W, J, st, lam, mu = _material_lm(code, props, frr, frz, fzr, fzz, ftt, tau)
             if st != 0:
                 return np.inf, st, e
             if J < jm:
@@ -521,45 +558,77 @@ def elements_kernel(X, u, elems, mat, mcode, mprops, N, dN, w, emap, R, data, mo
             f10 = -fzr / dF
             f11 = frr / dF
             r = R0 + ur
+            t0 = tau[0] * dV
+            t1 = tau[1] * dV
+            t2 = tau[2] * dV
+            t3 = tau[3] * dV
             for a in range(9):
-                dNdx[a, 0] = dNdX[a, 0] * f00 + dNdX[a, 1] * f10
-                dNdx[a, 1] = dNdX[a, 0] * f01 + dNdX[a, 1] * f11
-                B[0, 2 * a] = dNdx[a, 0]
-                B[2, 2 * a] = N[g, a] / r
-                B[3, 2 * a] = dNdx[a, 1]
-                B[1, 2 * a + 1] = dNdx[a, 1]
-                B[3, 2 * a + 1] = dNdx[a, 0]
-            for i in range(18):
-                fe[i] += (B[0, i] * tau[0] + B[1, i] * tau[1] + B[2, i] * tau[2]
-                          + B[3, i] * tau[3]) * dV
+                x = dNdX[a, 0] * f00 + dNdX[a, 1] * f10
+                y = dNdX[a, 0] * f01 + dNdX[a, 1] * f11
+                nr = N[g, a] / r
+                xs[a] = x
+                ys[a] = y
+                ns[a] = nr
+                fe[2 * a] += x * t0 + nr * t2 + y * t3
+                fe[2 * a + 1] += y * t1 + x * t3
             if mode < 2:
                 continue
-            for k in range(4):
-                for j in range(18):
-                    DB[k, j] = (D[k, 0] * B[0, j] + D[k, 1] * B[1, j] + D[k, 2] * B[2, j]
-                                + D[k, 3] * B[3, j])
-            for i in range(18):
-                for j in range(i, 18):
-                    s = B[0, i] * DB[0, j] + B[1, i] * DB[1, j] + B[2, i] * DB[2, j] \
-                        + B[3, i] * DB[3, j]
-                    Ke[i, j] += s * dV
+            lv = lam * dV
+            mv = mu * dV
             for a in range(9):
+                x = xs[a]
+                y = ys[a]
+                nr = ns[a]
+                gx = t0 * x + t3 * y
+                gy = t3 * x + t1 * y
+                ss[a] = x + nr
+                c_a1[a] = lv * (x + nr)
+                c_a2[a] = lv * y
+                c_mx[a] = mv * x
+                c_my[a] = mv * y
+                c_p[a] = 2.0 * mv * x + gx
+                c_q[a] = mv * y + gy
+                c_s[a] = 2.0 * mv * nr + t2 * nr
+                c_z1[a] = lv * y + 2.0 * mv * y + gy
+                c_z2[a] = mv * x + gx
+            for a in range(9):
+                a1 = c_a1[a]
+                a2 = c_a2[a]
+                p_ = c_p[a]
+                q_ = c_q[a]
+                s_ = c_s[a]
+                mx = c_mx[a]
+                my = c_my[a]
+                z1 = c_z1[a]
+                z2 = c_z2[a]
                 for b in range(a, 9):
-                    G = (dNdx[a, 0] * (tau[0] * dNdx[b, 0] + tau[3] * dNdx[b, 1])
-                         + dNdx[a, 1] * (tau[3] * dNdx[b, 0] + tau[1] * dNdx[b, 1])) * dV
-                    Ke[2 * a, 2 * b] += G + tau[2] * N[g, a] * N[g, b] / (r * r) * dV
-                    Ke[2 * a + 1, 2 * b + 1] += G
+                    Krr[a, b] += a1 * ss[b] + p_ * xs[b] + q_ * ys[b] + s_ * ns[b]
+                    Krz[a, b] += a1 * ys[b] + my * xs[b]
+                    Kzr[a, b] += a2 * ss[b] + mx * ys[b]
+                    Kzz[a, b] += z1 * ys[b] + z2 * xs[b]
         if mode >= 1:
             for a in range(9):
                 n = elems[e, a]
                 R[2 * n] += fe[2 * a]
                 R[2 * n + 1] += fe[2 * a + 1]
         if mode >= 2:
-            for i in range(18):
-                for j in range(i, 18):
-                    data[emap[e, i, j]] += Ke[i, j]
-                    if j != i:
-                        data[emap[e, j, i]] += Ke[i, j]
+            for a in range(9):
+                i = 2 * a
+                for b in range(a, 9):
+                    j = 2 * b
+                    v = Krr[a, b]
+                    data[emap[e, i, j]] += v
+                    v = Krz[a, b]
+                    data[emap[e, i, j + 1]] += v
+                    data[emap[e, j + 1, i]] += v
+                    v = Kzz[a, b]
+                    data[emap[e, i + 1, j + 1]] += v
+                    if b != a:
+                        data[emap[e, j, i]] += Krr[a, b]
+                        v = Kzr[a, b]
+                        data[emap[e, i + 1, j]] += v
+                        data[emap[e, j, i + 1]] += v
+                        data[emap[e, j + 1, i + 1]] += Kzz[a, b]
     jmin[0] = jm
     return energy, 0, -1
 

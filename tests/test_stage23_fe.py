@@ -227,6 +227,15 @@ def test_refine_fe_reports_the_change(cacl2, monkeypatch):
     for n in ("t_c", "p"):
         assert abs(ref["delta"][n]["relative_change"]) < 0.01
     assert set(ref["refined_best"]) == {"t_c", "N", "p", "E_e"}
+    # what the surrogate fit did not determine is held at its optimum (not polished into
+    # noise), the fixed E_e stays fixed, and the two models agree at the optimum (same model)
+    not_fitted = {n for n in ("t_c", "N", "p") if first.parameters[n].status != "fitted"}
+    assert not_fitted and not_fitted <= set(ref["held"]) and "E_e" not in ref["held"]
+    assert ref["delta"]["E_e"]["held"] and ref["delta"]["E_e"]["refined"] == cell_["E_e"]
+    for n in ref["held"]:
+        assert ref["delta"][n]["refined"] == pytest.approx(ref["delta"][n]["surrogate"])
+    cmp_ = ref["surrogate_vs_full_at_optimum"]
+    assert cmp_["max_rel"] < 1e-12 and cmp_["n_points"] > 10
 
 
 def test_refine_fe_skipped_with_a_warning_when_t_c_is_not_determined():

@@ -225,8 +225,16 @@ def fe_cell_model(model: CellModel, **fe_kw):
     base = {k: v for k, v in model.base.items() if k in ("t_e", "nu", "chi", "z0", "C0",
                                                          "c0", "R_t", "half_angle")}
 
+    memo = {}
+
     def forward(params, depth):
-        return fe_forward({**base, **params}, depth, **kw)
+        """One FE run per (parameters, depths): the fit asks again for the curve at its
+        optimum; a memo spares those repeats (each is a full FE run)."""
+        depth = np.asarray(depth, dtype=float)
+        key = (tuple(sorted((k, float(v)) for k, v in params.items())), depth.tobytes())
+        if key not in memo:
+            memo[key] = fe_forward({**base, **params}, depth, **kw)
+        return memo[key]
     return forward
 
 
@@ -236,7 +244,7 @@ def _refine(res, d, f, model, *, warnings, max_nfev, forward=None, **kw):
     from .stage23 import refine_stage23
     fwd = forward or fe_cell_model(model)
     try:
-        ref = refine_stage23(d, f, res, fwd, max_nfev=max_nfev, **kw)
+        ref = refine_stage23(d, f, res, fwd, max_nfev=max_nfev, surrogate=model, **kw)
     except AfmcellError as err:
         warnings.append(f"--refine fe failed: {err}")
         return res

@@ -30,6 +30,9 @@ class IndentOptions:
     beta: float = 100.0            # contact penalty / current stiffness
     al_tol: float = 1e-6           # relative change of the force that ends the Uzawa updates
     al_max: int = 6
+    # between the output depths: one multiplier update per increment, carried into the next
+    # increment without re-solving (the Uzawa loop to al_tol runs at every output depth)
+    al_lag: bool = False
     first_step: float | None = None  # m; default a quarter of the surface element size
     max_step: float | None = None    # m; default 4 surface elements
     min_step: float = 1e-13          # m
@@ -53,6 +56,9 @@ class IndentOptions:
     rezone_max: int = 50
     rezone: object = None            # rezone.RezoneOptions or None (defaults)
     curvature_tangent: float = 1.0   # scale of the contact's cap-curvature tangent term
+    # the exact curvature term (scale 1) once the residual is below this many tolerances
+    # (0: never): quadratic instead of linear convergence in the last iterations
+    exact_tangent_below: float = 0.0
     contact_r0: float = 0.0          # m; gap weights 2 pi (R + r0) dS (0: reference area)
     # m; > 0: the tip also meets the capsule's bonded face ('interface' edges: the envelope, or
     # the rigid base) through a squeezed capsule film of this thickness (0: off)
@@ -253,9 +259,15 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
     iters = 0
     warnings = []
 
+    def near(ratio):
+        k = 1.0 if ratio <= opts.exact_tangent_below else opts.curvature_tangent
+        for c in pb.contacts():
+            c.kscale = k
+
     def run_newton(u, ev=None):
         return newton(pb.evaluate, u, pb.cons, fac, opts=nopt, matrix=pb.asm.matrix,
-                      ext_scale=ext_scale, timings=timings, ev=ev)
+                      ext_scale=ext_scale, timings=timings, ev=ev,
+                      near=near if opts.exact_tangent_below > 0 else None)
 
     # --- turgor
     ext_scale = None
@@ -294,8 +306,9 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
     d_rz = 0.0
     t_acc = {"assembly": 0.0, "factorisation": 0.0, "contact": 0.0, "counts": {}}
 
-    def solve_at(ut, evp, dn):
-        """Newton + Uzawa updates at tip depth ``dn``: (ok, u, ev, status, iterations, k_al)."""
+    def solve_at(ut, evp, dn, lag=False):
+        """Newton + Uzawa updates at tip depth ``dn``: (ok, u, ev, status, iterations, k_al).
+        ``lag``: one update after the first solve, no re-solve (the next increment's start)."""
         n_it = 0
         f_old = np.inf
         ok = False
@@ -305,6 +318,10 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
             evp = None
             n_it += st.iterations
             if not st.converged:
+                break
+            if lag:
+                pb.update_multipliers()
+                ok = True
                 break
             f = ev.force
             if abs(f - f_old) <= opts.al_tol * max(abs(f), nopt.f_ref) + nopt.atol:
@@ -414,7 +431,7 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
                 ut, evp = u.copy(), None
         else:
             evp = None
-        ok, ut, ev, st, n_it, k_al = solve_at(ut, evp, dn)
+        ok, ut, ev, st, n_it, k_al = solve_at(ut, evp, dn, opts.al_lag and dn < target)
         iters += n_it
         if not ok:
             n_fail += 1

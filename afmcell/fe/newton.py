@@ -80,13 +80,18 @@ def _last_factor(factorize, A):
 
 
 def newton(evaluate, u, constraints, factorize, *, opts: NewtonOptions = NewtonOptions(),
-           matrix=None, ext_scale=None, timings=None, ev=None):
+           matrix=None, ext_scale=None, timings=None, ev=None, near=None):
     """Solve ``R(u) = 0`` from ``u`` (modified in place on success). Returns (u, ev, status).
 
     ``ev`` may be a precomputed mode-2 evaluation at ``u``. ``ext_scale`` (per dof, N) adds
     ``rtol * ext_scale`` to the tolerance of dofs loaded by other forces (turgor).
+    ``near(ratio)``, if given, is called with the residual over its tolerance before every
+    step (the caller may change the tangent of the following evaluations, e.g. the contact's
+    curvature term near convergence) and with ``inf`` at the start.
     Raises nothing: a failure is reported in the status (the driver cuts the step).
     """
+    if near is not None:
+        near(np.inf)
     ev = evaluate(u, 2) if ev is None else ev
     if ev.status != 0:
         return u, ev, NewtonStatus(False, 0, np.inf, 0.0, reason=f"invalid start (status {ev.status})")
@@ -117,6 +122,8 @@ def newton(evaluate, u, constraints, factorize, *, opts: NewtonOptions = NewtonO
         hist.append(rn)
         if ok:
             return u, ev, status(True, it, rn, tol)
+        if near is not None:
+            near(float(viol.max()) if ext_scale is not None else rn / tol)
         if it == opts.maxit:
             break
         if ev.data is not None:

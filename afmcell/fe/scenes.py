@@ -315,6 +315,15 @@ class SimResult:
                                     if k in self.path}}
 
 
+# The indentation driver's step and Newton control for the scenes (session 4, docs/fe_bench.md
+# "Session 4: the default run's time"): the exact contact tangent in the last Newton iterations
+# (quadratic, not linear, convergence), one multiplier update per increment between the output
+# depths (the Uzawa loop to al_tol at each of them), and growth of the step only after an
+# increment of at most 3 iterations. ``SceneSpec.extra["indent"]`` (a dict of IndentOptions
+# fields) overrides these.
+DRIVER = {"exact_tangent_below": 1e4, "al_lag": True, "quick": 3}
+
+
 def _depth_targets(spec: SceneSpec) -> np.ndarray:
     return spec.depth * np.arange(1, int(spec.steps) + 1) / int(spec.steps)
 
@@ -346,7 +355,7 @@ def simulate(spec: SceneSpec, *, progress=None, keep_u: bool = True) -> SimResul
         if spec.cpu_limit is not None and time.process_time() - c0 > spec.cpu_limit:
             raise _WallTime(f"CPU-time limit ({spec.cpu_limit:g} s)")
 
-    kw = {"solver": spec.solver, "progress": cb}
+    kw = {"solver": spec.solver, "progress": cb, **DRIVER, **spec.extra.get("indent", {})}
     if spec.max_step is not None:
         kw["max_step"] = float(spec.max_step)
     if spec.curvature_tangent != 1.0:

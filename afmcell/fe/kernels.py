@@ -128,12 +128,35 @@ def _gel_fvol(J, Jm1, chi, a, c):
 
 @njit(**JIT)
 def _gel_vol(J, Jm1, chi, a, c):
-    """(Pi, dPi/dJ, f_pol + W_ion), normalised, sharing one evaluation of H(1/J)."""
+    """(Pi, dPi/dJ, f_pol + W_ion), normalised, sharing one evaluation of H(1/J) and, with
+    salt (c > 0), one hypot and one logarithm for Pi_ion and W_ion (the element kernel's form;
+    equal to :func:`_gel_pi` and :func:`_gel_fvol` to round-off: hypot(a/(J-1), 2c) =
+    hypot(a, b)/(J-1) with b = 2c(J-1); asinh(a/b) = ln((a + S)/b) for a >= b, and
+    log1p(t + t^2/(1 + S/b)) with t = a/b < 1, S = hypot(a, b))."""
     x = 1.0 / J
     H = _gel_H(x) if x <= 0.5 else 0.0
     ppol, dpol = _gel_ppol(J, Jm1, x, chi, H)
-    pion, dion = _gel_pion(Jm1, a, c)
-    return ppol + pion, dpol + dion, _gel_fvol_H(J, Jm1, x, chi, a, c, H)
+    if not (a > 0.0 and c > 0.0):
+        pion, dion = _gel_pion(Jm1, a, c)
+        return ppol + pion, dpol + dion, _gel_fvol_H(J, Jm1, x, chi, a, c, H)
+    if x > 0.5:
+        f = Jm1 * (np.log(Jm1) - np.log(J)) + 1.0 - chi * x
+    else:
+        f = 0.5 * x + 0.5 * x * x - (1.0 - x) * (H / x) - chi * x
+    b = 2.0 * c * Jm1
+    S = np.hypot(a, b)
+    q = a / Jm1
+    Sq = S / Jm1
+    pion = q * (q / (Sq + 2.0 * c))
+    dion = -(q / Jm1) * (q / Sq)
+    if a >= b:
+        rr = (a + S) / b
+        ash = np.log(rr) if rr < 1e300 else np.log(a + S) - np.log(b)
+    else:
+        t = a / b
+        ash = np.log1p(t + t * t / (1.0 + S / b))
+    f += a * ash - a * a / (S + b)
+    return ppol + pion, dpol + dion, f
 
 
 @njit(**JIT)

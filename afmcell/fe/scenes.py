@@ -319,9 +319,9 @@ class SimResult:
 # "Session 4: the default run's time"): the exact contact tangent in the last Newton iterations
 # (quadratic, not linear, convergence), one multiplier update per increment between the output
 # depths (the Uzawa loop to al_tol at each of them), and growth of the step only after an
-# increment of at most 3 iterations. ``SceneSpec.extra["indent"]`` (a dict of IndentOptions
+# increment of at most 2 iterations. ``SceneSpec.extra["indent"]`` (a dict of IndentOptions
 # fields) overrides these.
-DRIVER = {"exact_tangent_below": 1e4, "al_lag": True, "quick": 3}
+DRIVER = {"exact_tangent_below": 1e4, "al_lag": True, "quick": 2}
 
 
 def _depth_targets(spec: SceneSpec) -> np.ndarray:

@@ -11,7 +11,8 @@ import pytest
 
 from afmcell.fe.indent import Problem
 from afmcell.fe.newton import NewtonOptions, newton
-from afmcell.fe.scenes import SceneSpec, build_materials, build_mesh, build_tip, simulate
+from afmcell.fe.scenes import (DRIVER_SESSION3, SceneSpec, build_materials, build_mesh,
+                                build_tip, simulate)
 from afmcell.params import MEDIA
 
 
@@ -99,9 +100,7 @@ def test_driver_settings_keep_the_curve():
     base = dict(t_c=30e-9, c0=MEDIA["cacl2"].c0, mesh="coarse", solver="scipy",
                 depth=40e-9, steps=16)
     new = simulate(SceneSpec(**base), keep_u=False)
-    old = simulate(SceneSpec(**base, extra={"indent": {"exact_tangent_below": 0.0,
-                                                       "al_lag": False, "quick": 5}}),
-                   keep_u=False)
+    old = simulate(SceneSpec(**base, extra={"indent": DRIVER_SESSION3}), keep_u=False)
     assert new.converged and old.converged
     assert new.depth.size == old.depth.size == 16
     rel = np.abs(new.force - old.force) / np.abs(old.force)

@@ -322,6 +322,9 @@ class SimResult:
 # increment of at most 2 iterations. ``SceneSpec.extra["indent"]`` (a dict of IndentOptions
 # fields) overrides these.
 DRIVER = {"exact_tangent_below": 1e4, "al_lag": True, "quick": 2}
+# the settings before session 4 (``extra={"indent": DRIVER_SESSION3}`` reproduces runs made
+# then, e.g. sample_curves/fe_runs.npz, to 1.5e-10; the new ones take other increments)
+DRIVER_SESSION3 = {"exact_tangent_below": 0.0, "al_lag": False, "quick": 5}
 
 
 def _depth_targets(spec: SceneSpec) -> np.ndarray:

@@ -4,7 +4,8 @@
 - the element assembly of a state is reused for its repeated mode-2 evaluations, bit for bit;
 - the scenes' driver settings (exact contact tangent near convergence, one multiplier update
   per increment between output depths, growth after quick increments only) give the same
-  curve as the previous settings, within 1e-3, with fewer Newton iterations.
+  curve as the previous settings (within 1e-3, or a few times Newton's absolute floor at
+  sub-pN forces), with fewer Newton iterations.
 """
 import numpy as np
 import pytest
@@ -103,6 +104,11 @@ def test_driver_settings_keep_the_curve():
     old = simulate(SceneSpec(**base, extra={"indent": DRIVER_SESSION3}), keep_u=False)
     assert new.converged and old.converged
     assert new.depth.size == old.depth.size == 16
-    rel = np.abs(new.force - old.force) / np.abs(old.force)
-    assert rel.max() < 1e-3, rel
+    # within 1e-3, or a few times Newton's absolute floor (atol 1e-16 N per dof) where the
+    # Stage II force is a fraction of a pN: both runs are converged only to that
+    atol = NewtonOptions().atol
+    dF = np.abs(new.force - old.force)
+    assert np.all(dF <= 1e-3 * np.abs(old.force) + 5 * atol), dF / np.abs(old.force)
+    big = old.force > 1e-12                      # above 1 pN (Stage III here): 1e-5
+    assert big.sum() >= 5 and np.all(dF[big] <= 1e-5 * old.force[big])
     assert new.newton_iterations < old.newton_iterations

@@ -318,13 +318,13 @@ class SimResult:
 # The indentation driver's step and Newton control for the scenes (session 4, docs/fe_bench.md
 # "Session 4: the default run's time"): the exact contact tangent in the last Newton iterations
 # (quadratic, not linear, convergence), one multiplier update per increment between the output
-# depths (the Uzawa loop to al_tol at each of them), and growth of the step only after an
-# increment of at most 2 iterations. ``SceneSpec.extra["indent"]`` (a dict of IndentOptions
+# depths (the Uzawa loop to al_tol at each of them), and growth of the step (x1.2) only after
+# an increment of at most 2 iterations. ``SceneSpec.extra["indent"]`` (a dict of IndentOptions
 # fields) overrides these.
-DRIVER = {"exact_tangent_below": 1e4, "al_lag": True, "quick": 2}
+DRIVER = {"exact_tangent_below": 1e4, "al_lag": True, "quick": 2, "grow": 1.2}
 # the settings before session 4 (``extra={"indent": DRIVER_SESSION3}`` reproduces runs made
 # then, e.g. sample_curves/fe_runs.npz, to 1.5e-10; the new ones take other increments)
-DRIVER_SESSION3 = {"exact_tangent_below": 0.0, "al_lag": False, "quick": 5}
+DRIVER_SESSION3 = {"exact_tangent_below": 0.0, "al_lag": False, "quick": 5, "grow": 1.5}
 
 
 def _depth_targets(spec: SceneSpec) -> np.ndarray:

@@ -53,19 +53,34 @@ def test_curves_are_rewritten_from_the_stored_runs(tmp_path):
 
 
 @pytest.mark.slow
-def test_one_stored_run_is_what_the_fe_computes():
-    """The stored path of cacl2_000 against a fresh FE run of its spec (same mesh; the solver
-    may differ: forces within 1e-6 relative above 1 pN)."""
-    from afmcell.fe.scenes import SceneSpec
+@pytest.mark.parametrize("driver", ["session3", "current"])
+def test_one_stored_run_is_what_the_fe_computes(driver):
+    """The stored path of cacl2_000 against a fresh FE run of its spec (same mesh). With the
+    driver it was made with (``scenes.DRIVER_SESSION3``) the path is reproduced increment by
+    increment, forces within 1e-6 above 1 pN; with the current driver (session 4: other
+    increments) at the depths both paths share, within 1e-4 above 1 pN (measured 5.3e-5:
+    the Newton floor of 1e-16 N on forces of pN)."""
+    from afmcell.fe.scenes import DRIVER_SESSION3, SceneSpec
     stored = synth_fe.load_runs(RUNS)
     cell, run = stored[("cacl2", 0)]
     spec = dict(run["spec"])
     keep = set(SceneSpec.__dataclass_fields__)
-    fresh = synth_fe.run_fe(SceneSpec(**{k: v for k, v in spec.items() if k in keep}))
-    f0, f1 = np.asarray(run["force"]), np.asarray(fresh["force"])
-    assert f0.shape == f1.shape
-    big = f0 > 1e-12
-    assert np.max(np.abs(f1[big] / f0[big] - 1)) < 1e-6
+    kw = {k: v for k, v in spec.items() if k in keep}
+    if driver == "session3":
+        kw["extra"] = dict(kw.get("extra") or {}, indent=dict(DRIVER_SESSION3))
+    fresh = synth_fe.run_fe(SceneSpec(**kw))
+    d0, f0 = np.asarray(run["depth"]), np.asarray(run["force"])
+    d1, f1 = np.asarray(fresh["depth"]), np.asarray(fresh["force"])
+    assert d1[-1] == pytest.approx(d0[-1], rel=1e-12)
+    if driver == "session3":
+        assert f0.shape == f1.shape
+        big = f0 > 1e-12
+        assert np.max(np.abs(f1[big] / f0[big] - 1)) < 1e-6
+    else:
+        i0, i1 = np.nonzero(np.isclose(d0[:, None], d1[None, :], rtol=1e-12, atol=0))
+        assert i0.size >= 20                       # the output depths at least
+        big = f0[i0] > 1e-12
+        assert np.max(np.abs(f1[i1][big] / f0[i0][big] - 1)) < 1e-4
 
 
 @pytest.fixture(scope="module")

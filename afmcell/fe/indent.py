@@ -149,17 +149,17 @@ class Problem:
         """
         p = self.pressure.p if self.pressure is not None else 0.0
         c = self._cache
-        if mode == 2 and c is not None and c[1] == p and np.array_equal(c[0], u):
-            a = c[2]
-            o = self.asm.timings.other
-            o["assemble_cached"] = o.get("assemble_cached", 0) + 1
+        def copy(a):
             return Assembled(a.energy, a.R.copy(), a.data.copy(), a.status, a.bad_element,
                              a.jmin)
+        if mode == 2 and c is not None and c[1] == p and np.array_equal(c[0], u):
+            o = self.asm.timings.other
+            o["assemble_cached"] = o.get("assemble_cached", 0) + 1
+            return copy(c[2])
         a = self.asm.assemble(u, mode)
         if mode == 2 and a.status == 0:
             self._cache = (u.copy(), p, a)
-            return Assembled(a.energy, a.R.copy(), a.data.copy(), a.status, a.bad_element,
-                             a.jmin)
+            return copy(a)
         return a
 
     def evaluate(self, u, mode):

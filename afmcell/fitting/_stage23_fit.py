@@ -32,7 +32,7 @@ from ..errors import AfmcellError
 from ..params import PARAMS, medium as get_medium
 from .cell_model import CAPSULE_LABEL, CellModel
 from .results import CurveData, ParamResult
-from .stage23 import DEFAULT_BOX, NAMES, _coords, fit_stage23
+from .stage23 import DEFAULT_BOX, NAMES, _coords, at_bound, fit_stage23
 
 MIN_POINTS = 20
 #: the FE's capsule film (fe/scenes.py DEFAULT_FILM): the model's Stage III begins at t_c - h_f,
@@ -264,8 +264,7 @@ def _bounds(params, best, priors, fix, model):
             continue                    # a verdict already given (e.g. within the noise) stays
         lo, hi, scale = box[n]
         v = float(best[n])
-        rel = (math.log(v / lo) / math.log(hi / lo) if scale == "log" else (v - lo) / (hi - lo))
-        if rel < 1e-3 or rel > 1 - 1e-3:
+        if at_bound(v, lo, hi, scale):
             hit.append(n)
             out[n] = _nd(n, f"{n} = {v:.4g} {PARAMS[n].unit} lies at the bound of the fit box "
                             f"[{lo:g}, {hi:g}] {PARAMS[n].unit}: the data push it outside the "

@@ -494,6 +494,13 @@ def compare_stage2(d, f, noise, best, *, gel_model, double_layer=None, other=Non
     return out
 
 
+def at_bound(v: float, lo: float, hi: float, scale: str, tol: float = 1e-3) -> bool:
+    """Whether ``v`` lies within ``tol`` of the box ``[lo, hi]``'s ends (as a fraction of the
+    box, in log for a ``"log"`` axis): the data push the parameter outside the model's range."""
+    rel = (math.log(v / lo) / math.log(hi / lo) if scale == "log" else (v - lo) / (hi - lo))
+    return rel < tol or rel > 1 - tol
+
+
 def refine_stage23(depth, force, first: Stage23Result, forward: Callable, *, noise: float,
                    max_nfev: int = 60, surrogate: Callable | None = None,
                    **kw) -> Stage23Result:
@@ -520,8 +527,7 @@ def refine_stage23(depth, force, first: Stage23Result, forward: Callable, *, noi
         par = first.parameters.get(n)
         lo, hi, scale = box[n]
         v = float(first.best[n])
-        rel = (math.log(v / lo) / math.log(hi / lo) if scale == "log" else (v - lo) / (hi - lo))
-        if par is None or par.status != "fitted" or not 1e-3 < rel < 1 - 1e-3:
+        if par is None or par.status != "fitted" or at_bound(v, lo, hi, scale):
             held[n] = min(max(v, lo), hi)
     calls = []
 

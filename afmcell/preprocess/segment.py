@@ -230,7 +230,7 @@ def _stage3_short(x, F, noise, opts):
         x3 = float(r.x)
     else:
         x3 = float(cand[j])
-    a, k, s2, _ = _hinge(xs, Fs, x3)
+    _, k, s2, _ = _hinge(xs, Fs, x3)
     in3 = xs <= x3
     n3 = int(in3.sum())
     length = x3 - float(xs[-1])

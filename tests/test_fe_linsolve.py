@@ -187,16 +187,18 @@ def test_pardiso_survives_a_change_of_thread_count():
     factorisation of the 5k-dof CaCl2 tangent: the handle re-analyses instead."""
     from afmcell.fe.bench_fe import _tangent, case_spec
     A, b = _tangent(case_spec("cacl2", mesh="coarse"))
+    from afmcell.fe import threads
     A2 = A.copy()
     A2.data *= 1.5
-    n0 = linsolve.pardiso_threads()
+    n0 = threads.fe_threads()
     try:
+        # PARDISO follows the FE thread setting (fe/threads.py), read at every factorisation
         for first, then in ((2, 1), (1, 2)):
-            linsolve.pardiso_threads(first)
+            threads.fe_threads(first)
             fac = linsolve.get_solver("pardiso")
             fac(A)(b)
-            linsolve.pardiso_threads(then)
+            threads.fe_threads(then)
             assert _rel(fac(A2)(b), _ref(A2, b)) <= 1e-10
             assert fac.stats["analyses"] == 2
     finally:
-        linsolve.pardiso_threads(n0)
+        threads.fe_threads(n0)

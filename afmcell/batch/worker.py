@@ -164,6 +164,8 @@ def run_unit(unit: WorkUnit, backend: Backend = Backend()) -> UnitOutcome:
 def worker_loop(tasks, results, backend: Backend) -> None:
     """A local pool process: take units from ``tasks`` until ``None``; stream each record to
     ``results`` as ``("line", ok, text, seconds)``, then ``("unit", outcome)``."""
+    from ..fe.threads import single_threaded
+    single_threaded()                    # the pool fills the cores (--refine fe runs FE here)
     try:
         while True:
             unit = tasks.get()

@@ -109,6 +109,9 @@ def _write_csv(path, depth, f_contact, f_dl, header):
                    "[default: min(4nm, tc/10); docs/fe_solver.md]")
 @click.option("--wall-limit", type=Quantity("s", positive=True), default="600s",
               show_default=True, help="stop (with a status) after this wall time")
+@click.option("--threads", type=click.IntRange(1, 256), default=None,
+              help="threads of the run (element loop and PARDISO) [default: AFMCELL_THREADS, "
+                   "else 2 on a machine with 2+ cores]")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, writable=True), default=None,
               help="curve CSV (a JSON record is written beside it as FILE.json)")
 @click.option("--json", "as_json", is_flag=True, help="print the JSON record on stdout only")
@@ -119,11 +122,15 @@ def _write_csv(path, depth, f_contact, f_dl, header):
 @click.option("--debye-length", type=Quantity("m", positive=True), default=None,
               help="Debye length for Eq. (20) [default: the medium's, else 100 nm]")
 def simulate(geometry, t_c, t_e, R, E_e, nu, p, N, chi, z0, C0, c0_text, R_t, half_angle,
-             depth, steps, mesh_text, support, solver, max_step, film, wall_limit, output, as_json,
-             plot, with_double_layer, sigma_c, debye_length):
+             depth, steps, mesh_text, support, solver, max_step, film, wall_limit, threads,
+             output, as_json, plot, with_double_layer, sigma_c, debye_length):
     """Finite-element indentation of a capsule-coated cell by a sphere-capped cone."""
     from ..fe.scenes import SceneSpec, double_layer_eq20, simulate as run
+    from ..fe.threads import fe_threads
     from ..physics.gel import parse_c0
+
+    if threads is not None:
+        fe_threads(threads)
 
     c0 = parse_c0(c0_text)
     spec = SceneSpec(geometry=geometry, t_c=t_c, t_e=t_e, R=R, E_e=E_e, nu=nu, p=p, N=N,

@@ -8,7 +8,9 @@ columns of fixed dofs zeroed, unit diagonal) so the matrix is never rebuilt.
 
 from __future__ import annotations
 
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,6 +18,7 @@ import scipy.sparse as sp
 
 from . import kernels as K
 from .elements import quadrature
+from .threads import fe_threads
 
 
 def element_dofs(conn: np.ndarray) -> np.ndarray:
@@ -94,6 +97,62 @@ def edge_map(pattern: Pattern, edges: np.ndarray) -> np.ndarray:
     return emap
 
 
+# --------------------------------------------------------------------------- threads
+
+_POOL: ThreadPoolExecutor | None = None
+#: below this many elements the element loop stays on one thread (a dispatch costs ~50 us)
+PARALLEL_MIN_ELEMENTS = 400
+
+
+def _pool() -> ThreadPoolExecutor:
+    """The one helper thread of the element loop (the calling thread is the other)."""
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="afmcell-asm")
+    return _POOL
+
+
+def _forget_pool() -> None:
+    # a forked child has the pool object but not its thread: it would wait forever
+    global _POOL
+    _POOL = None
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
+
+
+def split_elements(mesh_nodes: np.ndarray, elems: np.ndarray):
+    """Two element sets that share no node, and the rest: ``(A, B, S)`` index arrays.
+
+    A and B can be assembled at the same time into the same arrays (no CSR entry or residual
+    entry is written by both); S (the elements of the second half that touch the first) is
+    assembled after them. The halves are cut along the ordering (polar angle of the element
+    centre, r, z or the element index) that leaves the smallest S.
+    """
+    c = mesh_nodes[elems].mean(axis=1)
+    keys = [np.arctan2(c[:, 0], c[:, 1]), c[:, 0], c[:, 1], np.arange(len(elems))]
+    best = None
+    for key in keys:
+        order = np.argsort(key, kind="stable")
+        h = len(order) // 2
+        a, rest = order[:h], order[h:]
+        touched = np.zeros(mesh_nodes.shape[0], dtype=bool)
+        touched[elems[a].ravel()] = True
+        in_s = touched[elems[rest]].any(axis=1)
+        cand = (np.sort(a), np.sort(rest[~in_s]), np.sort(rest[in_s]))
+        if best is None or cand[2].size < best[2].size:
+            best = cand + (order,)
+    # second pass: move the cut so that A and B (without S) are about equal
+    order = best[3]
+    h = (len(order) - best[2].size) // 2
+    a, rest = order[:h], order[h:]
+    touched = np.zeros(mesh_nodes.shape[0], dtype=bool)
+    touched[elems[a].ravel()] = True
+    in_s = touched[elems[rest]].any(axis=1)
+    return np.sort(a), np.sort(rest[~in_s]), np.sort(rest[in_s])
+
+
 @dataclass
 class Timings:
     """Accumulated wall time [s] by part of the work."""
@@ -139,14 +198,25 @@ class Assembler:
         self.extra_terms: list = []
         self.timings = Timings()
         self._jmin = np.zeros(1)
+        self._pattern_key = object()     # identifies this (never changing) pattern
+        self._parts = None               # (elems, mat, emap, index) of A, B, S (split_elements)
+        if self.elems.shape[0] >= PARALLEL_MIN_ELEMENTS:
+            self._parts = [(np.ascontiguousarray(self.elems[i]), np.ascontiguousarray(self.mat[i]),
+                            np.ascontiguousarray(self.pattern.emap[i]), i, np.zeros(1))
+                           for i in split_elements(self.X, self.elems)]
 
     @property
     def ndof(self) -> int:
         return self.pattern.ndof
 
     def matrix(self, data: np.ndarray) -> sp.csr_matrix:
+        """The CSR matrix of ``data`` on the pattern; it carries ``pattern_key`` (the linear
+        solvers then skip comparing its 270k indices with the last factorised pattern's)."""
         p = self.pattern
-        return sp.csr_matrix((data, p.indices, p.indptr), shape=(p.ndof, p.ndof))
+        A = sp.csr_matrix((data, p.indices, p.indptr), shape=(p.ndof, p.ndof))
+        A.has_sorted_indices = True
+        A.pattern_key = self._pattern_key
+        return A
 
     def assemble(self, u: np.ndarray, mode: int = 2) -> Assembled:
         """Energy (mode 0), + residual (1), + tangent data (2) of elements and extra terms."""
@@ -154,9 +224,13 @@ class Assembler:
         q = self.quad
         R = np.zeros(self.ndof) if mode >= 1 else np.zeros(1)
         data = np.zeros(self.pattern.nnz) if mode >= 2 else np.zeros(1)
-        energy, status, bad = K.elements_kernel(
-            self.X, u, self.elems, self.mat, self.mcode, self.mprops, q.N, q.dN, q.w,
-            self.pattern.emap, R, data, mode, self._jmin)
+        if self._parts is not None and fe_threads() >= 2:
+            energy, status, bad, jmin = self._elements_parallel(u, R, data, mode)
+            self._jmin[0] = jmin
+        else:
+            energy, status, bad = K.elements_kernel(
+                self.X, u, self.elems, self.mat, self.mcode, self.mprops, q.N, q.dN, q.w,
+                self.pattern.emap, R, data, mode, self._jmin)
         if status == 0:
             for term in self.extra_terms:
                 energy += term(u, R, data, mode)
@@ -165,6 +239,30 @@ class Assembler:
         self.timings.other[key] = self.timings.other.get(key, 0) + 1
         return Assembled(energy, R if mode >= 1 else None, data if mode >= 2 else None,
                          int(status), int(bad), float(self._jmin[0]) if status == 0 else np.nan)
+
+
+    def _elements_parallel(self, u, R, data, mode):
+        """The element loop on two threads: parts A and B at once (they share no node, so
+        they write disjoint entries), then S. The sums differ from the serial loop's only in
+        the order of additions at S's nodes (round-off); the failing element reported is the
+        one of lowest index among the parts' first failures."""
+        q = self.quad
+
+        def run(part):
+            el, mt, em, idx, jm = part
+            e, st, bad = K.elements_kernel(self.X, u, el, mt, self.mcode, self.mprops, q.N,
+                                           q.dN, q.w, em, R, data, mode, jm)
+            return e, st, (int(idx[bad]) if st != 0 else -1), jm[0]
+
+        fut = _pool().submit(run, self._parts[1])
+        out = [run(self._parts[0])]
+        out.append(fut.result())
+        out.append(run(self._parts[2]))
+        failed = [o for o in out if o[1] != 0]
+        if failed:
+            f = min(failed, key=lambda o: o[2])
+            return np.inf, f[1], f[2], np.nan
+        return sum(o[0] for o in out), 0, -1, min(o[3] for o in out)
 
 
 class Constraints:

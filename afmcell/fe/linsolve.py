@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import ctypes
 import importlib.util
+import os
 import time
 import weakref
 
@@ -36,6 +37,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..errors import ConvergenceError, ParameterError
+from .threads import fe_threads
 
 SYM_CHECK_EVERY = 16          # calls between symmetry checks of one pattern
 SYM_RTOL = 1e-10              # entrywise |a_ij - a_ji| <= rtol (|a_ij| + |a_ji|) + atol s_ij
@@ -64,10 +66,18 @@ class _Pattern:
         self.tmap = (T.data.astype(np.int64) - 1) if self.structurally_symmetric else None
         self.upper = np.flatnonzero(self.indices >= self.rows)
         self._scipy_map = None
+        self.key = getattr(A, "pattern_key", None)
 
     def matches(self, A) -> bool:
-        return (A.shape[0] == self.n and A.nnz == self.nnz
-                and np.array_equal(A.indptr, self.indptr)
+        """Same pattern as ``A``: a matrix carrying this pattern's ``pattern_key`` (set by
+        ``fe.assembly.Assembler.matrix``, whose pattern never changes) skips the compare of
+        its index arrays."""
+        if A.shape[0] != self.n or A.nnz != self.nnz:
+            return False
+        key = getattr(A, "pattern_key", None)
+        if key is not None and key is self.key:
+            return True
+        return (np.array_equal(A.indptr, self.indptr)
                 and np.array_equal(A.indices, self.indices))
 
     def is_symmetric(self, data: np.ndarray) -> bool:
@@ -135,12 +145,18 @@ _MKL_LIB = None
 _DOMAIN_PARDISO = 4           # MKL_DOMAIN_PARDISO
 
 
+def _mkl_env_threads() -> bool:
+    return bool(os.environ.get("MKL_NUM_THREADS") or os.environ.get("MKL_DOMAIN_NUM_THREADS"))
+
+
 def pardiso_threads(n: int | None = None) -> int:
     """Set (``n``) and return the number of threads of MKL's PARDISO (not BLAS).
 
-    Unless MKL_NUM_THREADS or MKL_DOMAIN_NUM_THREADS is set, afmcell uses 1: on this 2-core
-    machine under load, one thread factorised the 5k-50k-dof tangents 1-3x faster than two
-    (threads spin-wait for a busy core), and the assembly is serial anyway (docs/fe_bench.md).
+    The FE runs keep it at :func:`afmcell.fe.threads.fe_threads` (2 on a free 2-core machine,
+    1 in pool workers) unless MKL_NUM_THREADS or MKL_DOMAIN_NUM_THREADS is set. MKL's threads
+    are told not to spin after a factorisation (KMP_BLOCKTIME=0 unless set): spinning, they
+    took the core the element loop's second thread needed, and a Milli-Q run went from 26 s
+    to 38 s (docs/fe_bench.md, session 5).
     """
     _mkl_pardiso()
     if n is not None:
@@ -148,17 +164,26 @@ def pardiso_threads(n: int | None = None) -> int:
     return int(_MKL_LIB.MKL_Domain_Get_Max_Threads(ctypes.c_int(_DOMAIN_PARDISO)))
 
 
+def _follow_fe_threads() -> int:
+    """PARDISO's thread count set to the FE runs' (unless MKL's variables decide it)."""
+    _mkl_pardiso()
+    have = int(_MKL_LIB.MKL_Domain_Get_Max_Threads(ctypes.c_int(_DOMAIN_PARDISO)))
+    if _mkl_env_threads():
+        return have
+    want = fe_threads()
+    return have if want == have else pardiso_threads(want)
+
+
 def _mkl_pardiso():
     """The ``pardiso`` entry of MKL (located by pypardiso; PYPARDISO_MKL_RT overrides)."""
     global _MKL, _MKL_LIB
     if _MKL is None:
-        import os  # noqa: PLC0415
-
+        os.environ.setdefault("KMP_BLOCKTIME", "0")   # before MKL's OpenMP runtime starts
         import pypardiso  # noqa: PLC0415
         _MKL_LIB = lib = pypardiso.PyPardisoSolver().libmkl
         lib.MKL_Domain_Get_Max_Threads.restype = ctypes.c_int
-        if not (os.environ.get("MKL_NUM_THREADS") or os.environ.get("MKL_DOMAIN_NUM_THREADS")):
-            lib.MKL_Domain_Set_Num_Threads(ctypes.c_int(1), ctypes.c_int(_DOMAIN_PARDISO))
+        if not _mkl_env_threads():
+            lib.MKL_Domain_Set_Num_Threads(ctypes.c_int(fe_threads()), ctypes.c_int(_DOMAIN_PARDISO))
         fn = lib.pardiso
         i32p = ctypes.POINTER(ctypes.c_int32)
         fn.argtypes = [ctypes.c_void_p, i32p, i32p, i32p, i32p, i32p, ctypes.c_void_p,
@@ -235,15 +260,19 @@ class _PardisoHandle:
     def analyse(self, data):
         a = np.ascontiguousarray(data if self.sel is None else data[self.sel], dtype=np.float64)
         self.threads = pardiso_threads()
+        # two-level factorisation: measured 16.8 -> 12.4 ms on two threads (8642 dofs)
+        self.iparm[23] = 1 if self.threads > 1 else 0
         self._check(_pardiso_call(self.pt, self.mtype, 11, self.n, a, self.ia, self.ja,
                                   self.iparm), "analysis")
         self.analysed = True
 
     def factor(self, data):
-        a = np.array(data if self.sel is None else data[self.sel], dtype=np.float64)
+        # the factor keeps its own copy (iterative refinement uses it): data[sel] is one
+        a = np.array(data, dtype=np.float64) if self.sel is None else \
+            np.ascontiguousarray(data[self.sel], dtype=np.float64)
         self._check(_pardiso_call(self.pt, self.mtype, 22, self.n, a, self.ia, self.ja,
                                   self.iparm), "factorisation")
-        self.a = a                       # the factor's own copy (iterative refinement uses it)
+        self.a = a
         self.generation += 1
         return self.generation, int(self.iparm[13])
 
@@ -270,11 +299,15 @@ def _pardiso_factor(fz, pat: _Pattern, A):
         sym = fz._sym_known
     mtype = -2 if sym else 11
     h = fz._handles.get(mtype)
-    # MKL crashed (segfault) on a factorisation with another thread count than its analysis
-    if h is None or h.threads != pardiso_threads():
+    # MKL crashed (segfault) on a factorisation with another thread count than its analysis,
+    # and on a re-analysis of the same handle with the two-level setting changed: a change of
+    # the thread count releases the handle and starts a new one
+    want = _follow_fe_threads()
+    if h is None or h.threads != want:
         t0 = time.perf_counter()
-        if h is None:
-            h = fz._handles[mtype] = _PardisoHandle(pat, mtype)
+        if h is not None:
+            _pardiso_release(h.pt, h.mtype, h.n, h.iparm)
+        h = fz._handles[mtype] = _PardisoHandle(pat, mtype)
         h.analyse(A.data)
         fz.stats["analyses"] += 1
         fz.stats["t_analysis"] += time.perf_counter() - t0
@@ -344,7 +377,7 @@ class Factorizer:
 
     def __call__(self, A):
         A = A if sp.issparse(A) and A.format == "csr" else sp.csr_matrix(A)
-        if not A.has_sorted_indices:
+        if getattr(A, "pattern_key", None) is None and not A.has_sorted_indices:
             A = A.sorted_indices()
         t0 = time.perf_counter()
         new = self._pat is None or not self._pat.matches(A)

@@ -28,6 +28,7 @@ import numpy as np
 from .. import params as _params
 from ..errors import ConvergenceError, NoEquilibriumError, ParameterError
 from . import mesh as _mesh
+from .threads import fe_threads
 
 #: the default capsule film between the tip and the envelope [m] (docs/fe_solver.md, "Stage
 #: III"): the last few nm of gel under the apex, squeezed toward its dry thickness (0.1-0.3 nm
@@ -264,6 +265,7 @@ class SimResult:
     nodes: np.ndarray | None = None
     elems: np.ndarray | None = None
     counts: dict = field(default_factory=dict)   # kernel calls by mode, factorisations
+    threads: int = 1           # threads of the run (element loop and PARDISO; fe/threads.py)
 
     @property
     def converged(self) -> bool:
@@ -301,6 +303,7 @@ class SimResult:
                 "wall_time_s": f(self.wall_time),
                 "timings_s": {k: f(v) for k, v in self.timings.items()},
                 "counts": {k: int(v) for k, v in self.counts.items()},
+                "threads": int(self.threads),
                 "status": self.status, "converged": self.converged,
                 "depth_reached_m": f(self.depth_reached),
                 "turgor_apex_displacement_m": f(self.turgor_apex_displacement),
@@ -391,7 +394,7 @@ def simulate(spec: SceneSpec, *, progress=None, keep_u: bool = True) -> SimResul
                          float(d[-1]), len(seen), -1, -1, float("nan"),
                          {"total": wall, "cpu": time.process_time() - c0},
                          m.summary(), wall, float("nan"), {"depth": d, "force": fz}, [], None,
-                         m.nodes, m.elems)
+                         m.nodes, m.elems, threads=fe_threads())
     wall = time.perf_counter() - t0
     timings = dict(res.timings)
     timings["cpu"] = time.process_time() - c0      # robust to a loaded machine
@@ -400,7 +403,8 @@ def simulate(spec: SceneSpec, *, progress=None, keep_u: bool = True) -> SimResul
                      res.increments, res.newton_iterations, res.failed_increments, res.min_J,
                      timings, m.summary(), wall, u_turgor, res.path,
                      list(res.warnings), res.u,
-                     (res.mesh or m).nodes, (res.mesh or m).elems, dict(res.counts))
+                     (res.mesh or m).nodes, (res.mesh or m).elems, dict(res.counts),
+                     threads=fe_threads())
 
 
 def _turgor_failure(spec: SceneSpec, err) -> None:

@@ -473,8 +473,10 @@ def map_chunks(func: Callable, chunks: list, *, workers: int = 1, scheduler: str
                 progress(i + 1, len(chunks))
         return out
     from concurrent.futures import ProcessPoolExecutor
+
+    from ..fe.threads import single_threaded
     out = []
-    with ProcessPoolExecutor(max_workers=int(workers)) as ex:
+    with ProcessPoolExecutor(max_workers=int(workers), initializer=single_threaded) as ex:
         for i, r in enumerate(ex.map(func, chunks)):
             out.append(r)
             if progress:

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConvergenceError, ParameterError
+from ..fe.threads import single_threaded
 from ..params import MEDIA, PARAMS
 from . import synth
 
@@ -241,7 +242,7 @@ def generate_fe(out_dir, *, n: int = 20, seed: int = 0, conditions=("milliq", "c
                  for c, _, cell in cells]
         runner = run_fe_or_reason if box else run_fe
         if workers > 1:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
+            with ProcessPoolExecutor(max_workers=workers, initializer=single_threaded) as pool:
                 runs = list(pool.map(runner, specs))
         else:
             runs = [runner(s) for s in specs]

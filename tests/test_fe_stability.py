@@ -50,3 +50,44 @@ def test_full_stability_matrix():
         _check(r)
         assert r["wall_time"] < 120.0 + 60.0            # never a hang
     assert math.isfinite(sum(r["wall_time"] for r in recs))
+
+
+def _problem():
+    from afmcell.fe import scenes
+    from afmcell.fe.indent import Problem
+    from afmcell.params import MEDIA
+    spec = scenes.SceneSpec(t_c=152e-9, c0=MEDIA["cacl2"].c0, depth=50e-9, mesh="coarse")
+    m = scenes.build_mesh(spec)
+    return Problem(m, scenes.build_materials(spec), scenes.build_tip(spec)), m
+
+
+def test_a_stall_on_a_stable_state_is_called_a_solver_stall():
+    """The unloaded cell (no contact) is stable: the stop says so, not 'unstable'."""
+    from afmcell.fe import indent
+    pb, m = _problem()
+    u = np.zeros(pb.asm.ndof)
+    msg = indent._stall_diagnosis(pb, u, float(m.nodes[:, 1].max()) + 1e-6, 0.0)
+    assert "positive definite" in msg and "unstable" not in msg
+
+
+def test_a_stall_on_an_unstable_state_names_the_instability(monkeypatch):
+    from afmcell.fe import indent
+    pb, m = _problem()
+    monkeypatch.setattr(indent, "smallest_eigenvalues",
+                        lambda problem, ev, k=4: (np.array([-3e-7, 1e-5]), ""))
+    msg = indent._stall_diagnosis(pb, np.zeros(pb.asm.ndof), float(m.nodes[:, 1].max()), 1e-7)
+    assert "negative eigenvalue" in msg and "unstable" in msg and "1e-07 m" in msg
+
+
+@pytest.mark.slow
+def test_the_fine_milliq_mesh_stops_at_an_unstable_state_and_says_so():
+    """Session 5 (docs/fe_bench.md): on a 6 nm capsule mesh the Milli-Q run stops near
+    105 nm; the tangent of its last converged state has a negative eigenvalue whose mode sits
+    on a few nodes where the cap meets the cone, and the status says so."""
+    from afmcell.fe import scenes
+    from afmcell.params import MEDIA
+    spec = scenes.SceneSpec(t_c=320e-9, c0=MEDIA["milliq"].c0, depth=370e-9, mesh=6e-9,
+                            wall_limit=300.0)
+    res = scenes.simulate(spec, keep_u=False)
+    assert not res.converged and res.depth_reached < 200e-9
+    assert "negative eigenvalue" in res.status and "unstable" in res.status

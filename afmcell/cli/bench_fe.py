@@ -38,13 +38,18 @@ def _sizes(text: str):
 @click.option("--no-jit", is_flag=True, help="skip the cold/warm JIT measurement")
 @click.option("--solver", "solvers", default="auto", show_default=True,
               help="linear solvers, comma-separated: auto, scipy, pardiso (one ladder each)")
+@click.option("--threads", type=click.IntRange(1, 256), default=None,
+              help="threads of each FE run [default: AFMCELL_THREADS, else 2 on 2+ cores]")
 @click.option("--solver-table", is_flag=True,
               help="only time the linear solvers on the real tangents (coarse/default/fine)")
 def bench_fe(cases, sizes, steps, max_steps, wall_limit, cpu_limit, output, as_json, plot,
-             no_jit, solvers, solver_table):
+             no_jit, solvers, threads, solver_table):
     """FE error against run time for the Milli-Q and CaCl2 cells (issue 4)."""
     from ..fe.bench_fe import run_bench_fe, table_markdown
     from ..fe.linsolve import resolve
+    from ..fe.threads import fe_threads
+    if threads is not None:
+        fe_threads(threads)
     solvers = tuple(t.strip() for t in solvers.split(",") if t.strip())
     for name in solvers:
         resolve(name)                    # an unknown / missing solver is a usage error

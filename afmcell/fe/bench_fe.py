@@ -25,6 +25,7 @@ import numpy as np
 
 from .. import params as _params
 from .scenes import SceneSpec, build_mesh, simulate
+from .threads import fe_threads
 
 CASES = {
     "milliq": dict(t_c=320e-9, c0=_params.MEDIA["milliq"].c0),
@@ -275,7 +276,7 @@ def run_bench_fe(*, cases=("milliq", "cacl2"), sizes=DEFAULT_SIZES, steps=(20, 4
             row["error"] = float(err.max()) if err.size else float("nan")
             row["depths_compared"] = int(both.sum())
     jit = jit_times() if measure_jit else {}
-    return {"rows": rows, "reference": refs, "jit": jit}
+    return {"rows": rows, "reference": refs, "jit": jit, "threads": fe_threads()}
 
 
 COLUMNS = ("case", "solver", "h_near_nm", "steps", "max_step_nm", "elements", "dofs", "increments", "newton_iterations",

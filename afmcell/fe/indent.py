@@ -220,6 +220,27 @@ def _add_counts(dst: dict, src: dict, sign: int) -> None:
         dst[k] = dst.get(k, 0) + sign * v
 
 
+def _stall_diagnosis(pb: Problem, u, z_tip: float, d: float) -> str:
+    """Why the step fell below its minimum, for the status: the sign of the smallest
+    eigenvalue of the tangent at the last converged state (tip back at ``z_tip``). Negative:
+    the equilibrium path is unstable there (a crease, or mesh distortion under the tip), and
+    no step size continues it. Positive: the solver stalled on a stable state."""
+    pb.set_tip(z_tip)
+    ev = pb.evaluate(u, 2)
+    if ev.status != 0:
+        return ""
+    pb.cons.apply(ev.R, ev.data)
+    vals, msg = smallest_eigenvalues(pb, ev, 2)
+    if not np.isfinite(vals[0]):
+        return f"; eigenvalue check at {d:.4g} m failed ({msg})"
+    if vals[0] < 0:
+        return (f"; the tangent at the last converged state ({d:.4g} m) has a negative "
+                f"eigenvalue ({vals[0]:.3g}, scaled): the path is unstable there (a crease, "
+                "or mesh distortion under the tip)")
+    return (f"; the tangent at the last converged state ({d:.4g} m) is positive definite "
+            f"(smallest scaled eigenvalue {vals[0]:.3g}): the solver stalled on a stable state")
+
+
 def smallest_eigenvalues(problem: Problem, ev: Evaluation, k: int = 4):
     """Smallest ``k`` eigenvalues of the constrained tangent (free dofs), shift-invert at 0."""
     from scipy.sparse.linalg import eigsh
@@ -474,6 +495,8 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
             target_i += 1
         if n_it <= opts.quick:
             step = min(step * opts.grow, max_step)
+    if status.startswith("step below minimum"):
+        status += _stall_diagnosis(pb, u, z_surf - d, d)
     if status != "ok" and opts.raise_on_failure:
         raise ConvergenceError(f"indentation stopped: {status}", reason=status,
                                depth_reached=d, increments=n_inc, newton_iterations=iters)

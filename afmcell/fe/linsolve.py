@@ -154,9 +154,11 @@ def pardiso_threads(n: int | None = None) -> int:
 
     The FE runs keep it at :func:`afmcell.fe.threads.fe_threads` (2 on a free 2-core machine,
     1 in pool workers) unless MKL_NUM_THREADS or MKL_DOMAIN_NUM_THREADS is set. MKL's threads
-    are told not to spin after a factorisation (KMP_BLOCKTIME=0 unless set): spinning, they
-    took the core the element loop's second thread needed, and a Milli-Q run went from 26 s
-    to 38 s (docs/fe_bench.md, session 5).
+    spin for only 1 ms after a parallel region (KMP_BLOCKTIME=1 unless set; MKL's default is
+    200 ms): spinning longer, they took the core the element loop's second thread needed (a
+    Milli-Q run went from 26 s to 38 s); not spinning at all (0), every solve waited for them
+    to wake (2.0 against 1.3 ms per solve; runs 21-22 s against 19 s; docs/fe_bench.md,
+    session 5).
     """
     _mkl_pardiso()
     if n is not None:
@@ -178,7 +180,7 @@ def _mkl_pardiso():
     """The ``pardiso`` entry of MKL (located by pypardiso; PYPARDISO_MKL_RT overrides)."""
     global _MKL, _MKL_LIB
     if _MKL is None:
-        os.environ.setdefault("KMP_BLOCKTIME", "0")   # before MKL's OpenMP runtime starts
+        os.environ.setdefault("KMP_BLOCKTIME", "1")   # ms; before MKL's OpenMP runtime starts
         import pypardiso  # noqa: PLC0415
         _MKL_LIB = lib = pypardiso.PyPardisoSolver().libmkl
         lib.MKL_Domain_Get_Max_Threads.restype = ctypes.c_int

@@ -240,7 +240,6 @@ class Assembler:
         return Assembled(energy, R if mode >= 1 else None, data if mode >= 2 else None,
                          int(status), int(bad), float(self._jmin[0]) if status == 0 else np.nan)
 
-
     def _elements_parallel(self, u, R, data, mode):
         """The element loop on two threads: parts A and B at once (they share no node, so
         they write disjoint entries), then S. The sums differ from the serial loop's only in

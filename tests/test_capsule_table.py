@@ -41,11 +41,14 @@ def test_capsule_table_is_shipped_with_its_metadata():
     assert m["afmcell_version"] and m["sha256"] and m["created"]
     assert [a.name for a in cap.axes] == ["Nv", "cv", "rt"]
     assert cap.base_params["E_e"] == 1e11 and cap.base_params["p"] == 0.0
-    # the box of issue 6 (N 1e22-1e24 m^-3, not to 1e27: docs/inversion.md), Milli-Q to 1 M,
+    # the box of issue 6 (N 1e22-1e25 m^-3, not to 1e27: docs/inversion.md), Milli-Q to 1 M,
     # t_c 50-600 nm with a 20 nm tip
     vw = cap.base_params["v_w"]
     lo, hi = (cap.axes[0].lo / vw, cap.axes[0].hi / vw)
-    assert lo == pytest.approx(1e22) and hi == pytest.approx(1e24)
+    assert lo == pytest.approx(1e22) and hi == pytest.approx(1e25)
+    assert np.allclose(10 ** np.asarray(cap.axes[0].points) / vw,
+                       [1e22, 1e23, 3.33e23, 1e24, 1e25], rtol=2e-3)
+    assert m["build"]["n_points"] == 5 * 5 * 4
     assert cap.axes[1].hi / vw == pytest.approx(6.02214076e26, rel=5e-3)      # 1 M
     assert 20e-9 / cap.axes[2].hi == pytest.approx(50e-9) and \
         20e-9 / cap.axes[2].lo == pytest.approx(600e-9)
@@ -96,7 +99,7 @@ def _table_error(Nv, cv, rt, R=None, v_min=0.05):
 
 
 def test_table_matches_fresh_fe_at_a_held_out_point():
-    # between the nodes of all three axes (Nv nodes 1e22, 1e23, 3.3e23, 1e24 m^-3 x v_w; cv
+    # between the nodes of all three axes (Nv nodes 1e22, 1e23, 3.3e23, 1e24, 1e25 m^-3 x v_w; cv
     # 1.1 decades apart; rt 0.36 decades): N = 1.8e23, c0 v_w = 4e-4, t_c = 150 nm
     assert _table_error(5.5e-6, 4e-4, 20.0 / 150.0) < TABLE_TOL
 

@@ -308,9 +308,10 @@ def _fe_capsule_t1() -> ForwardModel:
     from ..params import defaults
     base = dict(defaults("T", "v_w", "chi", "z0", "C0", "half_angle", "R_t", "R", "t_e", "nu"),
                 E_e=1e11, p=0.0, t_c=152e-9)
-    # N = 1e22, 1e23, 3.3e23, 1e24 m^-3 (v_w = 3e-29): the FE of a 1e21 gel in Milli-Q (swollen
-    # ~40x) stops within 10-40 nm on every mesh; 1e25 runs take 5-10 min each
-    axes = (Axis.graded("Nv", [3e-7, 3e-6, 1e-5, 3e-5], "log"),
+    # N = 1e22, 1e23, 3.3e23, 1e24, 1e25 m^-3 (v_w = 3e-29): the FE of a 1e21 gel in Milli-Q
+    # (swollen ~40x) stops within 10-40 nm on every mesh; a 1e25 run takes about 40 s with the
+    # session-4 Newton driver (5-10 min before it)
+    axes = (Axis.graded("Nv", [3e-7, 3e-6, 1e-5, 3e-5, 3e-4], "log"),
             Axis("cv", 1e-6, 1.8e-2, 5, "log"),
             Axis("rt", 20e-9 / 600e-9, 20e-9 / 50e-9, 4, "log"))
     u = Axis.graded("v", np.concatenate([np.geomspace(0.025, 0.2, 6)[:-1],
@@ -371,7 +372,8 @@ def _forward_chunk(jobs, *, forward):
 
 
 def check(sur, forward: Callable, n_points: int = 50, seed: int | None = 0, *,
-          depths: str = "midpoints", workers: int = 1, scheduler: str | None = None) -> CheckReport:
+          depths: str = "midpoints", workers: int = 1, scheduler: str | None = None,
+          ranges: Mapping | None = None) -> CheckReport:
     """Median and worst relative force error per stage at ``n_points`` random points.
 
     ``sur`` is a :class:`Surrogate` or a
@@ -379,9 +381,10 @@ def check(sur, forward: Callable, n_points: int = 50, seed: int | None = 0, *,
     ``random_params``, ``check_depths``, ``force``, ``stages``, ``method``). Each point's error
     in a stage is its worst over that stage's check depths; the median and worst are over
     points. ``depths="midpoints"`` checks between the depth nodes (so the depth interpolation
-    is included), ``"nodes"`` on them.
+    is included), ``"nodes"`` on them. ``ranges`` (``{axis: (lo, hi)}`` in the table's
+    coordinates; a :class:`Surrogate` only) draws the points in a part of the box.
     """
-    pts = sur.random_params(n_points, seed)
+    pts = sur.random_params(n_points, seed, ranges) if ranges else sur.random_params(n_points, seed)
     grids = [sur.check_depths(p, depths) for p in pts]
     jobs = [(p, g[0]) for p, g in zip(pts, grids)]
     func = functools.partial(_forward_chunk, forward=forward)

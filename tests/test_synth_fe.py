@@ -97,3 +97,46 @@ def test_a_file_that_is_no_runs_file_is_a_clear_error(tmp_path):
     (tmp_path / "x.npz").write_bytes(b"not a zip")
     with pytest.raises(InputError, match="not an afmcell FE-runs file"):
         synth_fe.load_runs(tmp_path / "x.npz")
+
+
+def test_named_boxes_and_the_high_n_box():
+    """BOX stays the recovery box (the stored fe_box_runs.npz is drawn from it); 'high-n' is
+    the same box with N in 1e24-1e25; an unknown name is a clear error."""
+    from afmcell.errors import ParameterError
+    assert synth_fe.BOXES["recovery"] is synth_fe.BOX
+    hi = synth_fe.BOXES["high-n"]
+    assert hi["N"] == (1e24, 1e25, "log")
+    assert {k: v for k, v in hi.items() if k != "N"} == {k: v for k, v in synth_fe.BOX.items()
+                                                        if k != "N"}
+    rng = np.random.default_rng(4)
+    cells = [synth_fe.draw_box_cell(rng, "high-n") for _ in range(300)]
+    logN = np.log10([c["N"] for c in cells])
+    assert 24.0 <= logN.min() < 24.1 and 24.9 < logN.max() <= 25.0
+    assert abs(np.median(logN) - 24.5) < 0.1                      # log-uniform
+    # the default draws are those of BOX, so the stored recovery runs stay reproducible
+    a, b = np.random.default_rng(9), np.random.default_rng(9)
+    assert synth_fe.draw_box_cell(a) == synth_fe.draw_box_cell(b, True)
+    with pytest.raises(ParameterError, match="unknown recovery box"):
+        synth_fe.draw_box_cell(rng, "huge")
+
+
+def test_generate_cli_box_name(tmp_path, monkeypatch, capsys):
+    """`afmcell generate --forward fe --box-name high-n` draws the cells from the high-N box
+    (the FE replaced by a fake); --box-name without --forward fe is a usage error."""
+    from afmcell.cli import cli
+    from afmcell.cli._common import run_guarded
+    seen = []
+
+    def fake_run_fe(spec):
+        seen.append(spec)
+        return _fake_run(t_c=spec.t_c, d3=spec.t_c - 4e-9)
+
+    monkeypatch.setattr(synth_fe, "run_fe", fake_run_fe)
+    assert run_guarded(cli, ["generate", str(tmp_path / "g"), "--forward", "fe", "--box-name",
+                             "high-n", "-n", "2", "--condition", "cacl2", "--points", "300"]) == 0
+    assert len(seen) == 2 and all(1e24 <= s.N <= 1e25 for s in seen)
+    stored = synth_fe.load_runs(tmp_path / "g" / "fe_runs.npz")
+    assert sorted(stored) == [("cacl2", 0), ("cacl2", 1)]
+    capsys.readouterr()
+    assert run_guarded(cli, ["generate", str(tmp_path / "h"), "--box-name", "high-n"]) != 0
+    assert "need --forward fe" in capsys.readouterr().err

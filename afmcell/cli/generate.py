@@ -25,13 +25,16 @@ import click
 @click.option("--box", is_flag=True,
               help="with --forward fe: draw t_c, N, p, E_e, R over the recovery box "
                    "(docs/inversion.md) instead of around the condition's cell")
+@click.option("--box-name", type=click.Choice(["recovery", "high-n"]), default=None,
+              help="which box with --box (implies it): 'recovery' (the default: N 3e22-1e24 "
+                   "m^-3) or 'high-n' (the same box with N 1e24-1e25)")
 @click.option("--from-runs", type=click.Path(exists=True, dir_okay=False), default=None,
               help="with --forward fe: rewrite the curves from stored FE runs (an "
                    "OUT_DIR/fe_runs.npz of an earlier run) instead of running the FE")
 @click.option("--solver", type=click.Choice(["auto", "scipy", "pardiso"]), default="auto",
               show_default=True, help="sparse solver of the FE runs")
-def generate(out_dir, n, seed, conditions, points, forward, mesh, workers, box, from_runs,
-             solver):
+def generate(out_dir, n, seed, conditions, points, forward, mesh, workers, box, box_name,
+             from_runs, solver):
     """Write OUT_DIR/<condition>/<condition>_NNN.csv and .truth.json (synthetic, seeded).
 
     Stage I: Eq. (20); Stages II/III: an analytic stand-in (Winkler gel capsule in series with
@@ -40,6 +43,8 @@ def generate(out_dir, n, seed, conditions, points, forward, mesh, workers, box, 
     kw = dict(n=n, seed=seed, conditions=conditions or ("milliq", "cacl2"),
               n_approach=points, n_retract=max(10, int(0.3 * points)),
               progress=lambda p: click.echo(str(p), err=True))
+    if box_name:
+        box = box_name
     if forward == "fe":
         from ..fitting.synth_fe import generate_fe
         from pathlib import Path
@@ -48,7 +53,7 @@ def generate(out_dir, n, seed, conditions, points, forward, mesh, workers, box, 
         paths = generate_fe(out_dir, mesh=mesh, workers=workers, box=box, runs_file=runs_file,
                             from_runs=from_runs, solver=solver, **kw)
     elif box or from_runs:
-        raise click.UsageError("--box and --from-runs need --forward fe")
+        raise click.UsageError("--box, --box-name and --from-runs need --forward fe")
     else:
         from ..fitting.synth import generate as gen
         paths = gen(out_dir, **kw)

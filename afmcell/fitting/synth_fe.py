@@ -47,15 +47,32 @@ BOX = {"t_c": (80e-9, 400e-9, "lin"), "N": (3e22, 1e24, "log"), "p": (3e4, 3e5, 
        "E_e": (5e7, 3e8, "log"), "R": (280e-9, 450e-9, "lin")}
 BOX_STRAIN_MAX = 0.25
 BOX_EXTRA_DEPTH = 45e-9
+#: :data:`BOX` with ``N`` in 1e24-1e25 m^-3, where the capsule's Stage II force stands above
+#: 5-20 pN of noise (tests/data/fe_box_runs_highN.npz: the recovery of ``N``)
+BOX_HIGH_N = {**BOX, "N": (1e24, 1e25, "log")}
+#: the named boxes of ``afmcell generate --forward fe --box NAME``
+BOXES = {"recovery": BOX, "high-n": BOX_HIGH_N}
 
 
-def draw_box_cell(rng) -> dict:
-    """A cell drawn uniformly (log-uniformly for ``N``, ``p``, ``E_e``) in :data:`BOX`,
-    redrawn while its turgor strain exceeds :data:`BOX_STRAIN_MAX`."""
+def _box(box) -> dict:
+    """A box by name (:data:`BOXES`), ``True`` for :data:`BOX`, or a box dict itself."""
+    if box is True:
+        return BOX
+    if isinstance(box, str):
+        if box not in BOXES:
+            raise ParameterError(f"unknown recovery box {box!r}; known: {', '.join(BOXES)}")
+        return BOXES[box]
+    return dict(box)
+
+
+def draw_box_cell(rng, box=None) -> dict:
+    """A cell drawn uniformly (log-uniformly for ``N``, ``p``, ``E_e``) in ``box`` (default
+    :data:`BOX`), redrawn while its turgor strain exceeds :data:`BOX_STRAIN_MAX`."""
     t_e = PARAMS["t_e"].default
+    box = BOX if box is None else _box(box)
     while True:
         cell = {k: (10 ** float(rng.uniform(math.log10(lo), math.log10(hi))) if sc == "log"
-                    else float(rng.uniform(lo, hi))) for k, (lo, hi, sc) in BOX.items()}
+                    else float(rng.uniform(lo, hi))) for k, (lo, hi, sc) in box.items()}
         if cell["p"] * cell["R"] / (cell["E_e"] * t_e) <= BOX_STRAIN_MAX:
             return cell
 
@@ -152,8 +169,8 @@ class FECurveContact:
         return d
 
 
-def _draw(cond, rng, box: bool) -> dict:
-    return draw_box_cell(rng) if box else draw_cell(cond, rng)
+def _draw(cond, rng, box) -> dict:
+    return draw_box_cell(rng, box) if box else draw_cell(cond, rng)
 
 
 def _cells(conditions, n, seed, box=False):
@@ -217,16 +234,19 @@ def load_runs(path) -> dict:
 
 def generate_fe(out_dir, *, n: int = 20, seed: int = 0, conditions=("milliq", "cacl2"),
                 mesh="coarse", solver: str = "scipy", workers: int = 1, progress=None,
-                box: bool = False, runs_file=None, from_runs=None, **kw) -> list[Path]:
+                box=False, runs_file=None, from_runs=None, **kw) -> list[Path]:
     """Like :func:`afmcell.fitting.synth.generate`, Stages II/III from the FE model.
 
-    ``box``: each cell drawn from :data:`BOX` (``t_c``, ``N``, ``p``, ``E_e``, ``R``; the
+    ``box``: each cell drawn from :data:`BOX` (``True``), a box named in :data:`BOXES`
+    (``"high-n"``: ``N`` 1e24-1e25) or a box dict (``t_c``, ``N``, ``p``, ``E_e``, ``R``; the
     condition gives the bath, Stage I and the instrument) instead of around the condition's
     cell: the FE-made curves of the parameter-recovery study (docs/inversion.md).
     ``runs_file``: the FE runs are saved there (:func:`save_runs`) before any curve is
     written; ``from_runs``: such a file, used instead of running the FE (the cells drawn must
     match the stored ones: same seed, conditions and mode)."""
     R_t, half_angle = 20e-9, math.radians(15.0)
+    if box:
+        box = _box(box)
     cells = _cells(conditions, n, seed, box)
     if from_runs is not None:
         stored = load_runs(from_runs)

@@ -82,7 +82,8 @@ def test_reduction_round_trip_and_film_depth_scale():
 
 
 #: measured at three more held-out points (-m slow), from v = 0.2: 1.3-3.5 % (the soft start
-#: below v = 0.2 of the softest gels, N ~ 2e22-3e22 at forces under 0.1 pN, reaches 4-18 %)
+#: below v = 0.2 of the softest gels, N ~ 2e22-3e22 at forces under 0.1 pN, reaches 4-18 %);
+#: two more at N = 3e24 (session 5): 1.5 and 1.7 %
 TABLE_TOL_DEEP = 0.04
 
 
@@ -106,7 +107,10 @@ def test_table_matches_fresh_fe_at_a_held_out_point():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("Nv,cv,rt", [(1e-6, 3e-6, 0.3), (1e-5, 5e-3, 0.06),
-                                      (5e-7, 5e-5, 0.15)])
+                                      (5e-7, 5e-5, 0.15),
+                                      # N = 3e24, between the 1e24 and 1e25 nodes (session 5:
+                                      # 1.5 % and 1.7 % from v = 0.2), 28 mM and Milli-Q-like
+                                      (9e-5, 5e-4, 0.1), (9e-5, 1e-5, 0.07)])
 def test_table_matches_fresh_fe_slow(Nv, cv, rt):
     assert _table_error(Nv, cv, rt, v_min=0.2) < TABLE_TOL_DEEP
 

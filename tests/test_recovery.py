@@ -58,6 +58,31 @@ def test_bench_surrogate_on_the_stored_sample_runs():
 
 
 BOX_RUNS = SAMPLE_CURVES.parent / "tests" / "data" / "fe_box_runs.npz"
+#: 26 full FE runs with N 1e24-1e25 (synth_fe.BOX_HIGH_N; `afmcell generate --forward fe
+#: --box-name high-n -n 13 --seed 2`): the recovery of N where Stage II stands above the noise
+HIGH_N_RUNS = BOX_RUNS.with_name("fe_box_runs_highN.npz")
+
+
+def test_cell_model_against_full_fe_runs_with_high_n():
+    """The composition (capsule table with its 1e25 row, in series with the envelope table)
+    against the 26 full capsule-on-envelope FE runs with N 1e24-1e25, at their own parameters.
+    Measured (docs/inversion.md, session 5), cubic, n = 400: Stage II median of run medians
+    0.89 %, median of run worsts 3.4 %, worst 17 %; Stage III 1.1 %, 7.8 %, 23 %. The worst
+    points are the last 3-6 nm before the film contact of thick capsules at N >= 2e24, where
+    the FE force rises above the table's (the table's depth grid, 0.027 of t_c - h_f apart
+    there, and its 40-step runs do not resolve that rise)."""
+    from afmcell.fitting.surrogate_bench import bench_cell_model
+    res = bench_cell_model(HIGH_N_RUNS, ladder=(("cubic", 400),))
+    assert res["n_runs"] == 26 and not res["skipped"] and not res["failed_runs"]
+    st = {r["stage"]: r for r in res["rows"]}
+    assert st["II"]["n_runs"] == 26 and st["III"]["n_runs"] == 26
+    assert st["II"]["median"] < 0.015 and st["III"]["median"] < 0.02
+    assert st["II"]["median_of_worst"] < 0.05 and st["III"]["median_of_worst"] < 0.10
+    assert st["II"]["worst"] < 0.25 and st["III"]["worst"] < 0.30
+    # where the Stage II force is hundreds of pN (N >= 2e24) the typical error stays at 1-2 %
+    hi = [e for e in res["detail"].values() if e["cell"]["N"] >= 2e24]
+    assert len(hi) == 14
+    assert np.median([e["II"]["median"] for e in hi]) < 0.02
 
 
 @pytest.mark.slow
@@ -88,3 +113,56 @@ def test_recovery_on_fe_made_curves_over_the_box(tmp_path):
         z = [r["params"][n].get("z") for r in res["rows"] if n in r.get("params", {})
              and r["params"][n]["status"] == "fitted" and r["params"][n].get("z") is not None]
         assert np.mean(np.abs(z) > 5) <= 0.1 if z else True, (n, z)
+
+
+@pytest.fixture(scope="module")
+def high_n_recovery(tmp_path_factory):
+    from afmcell.fitting import synth_fe
+    if not HIGH_N_RUNS.exists():
+        pytest.skip("tests/data/fe_box_runs_highN.npz is not present")
+    out = tmp_path_factory.mktemp("high_n")
+    synth_fe.generate_fe(out, n=13, seed=2, box="high-n", from_runs=HIGH_N_RUNS)
+    return recovery.run_recovery(out)
+
+
+def _z(res, name):
+    return [r["params"][name]["z"] for r in res["rows"] if name in r.get("params", {})
+            and r["params"][name]["status"] == "fitted" and r["params"][name].get("z") is not None]
+
+
+@pytest.mark.slow
+def test_recovery_of_n_where_stage2_stands_above_the_noise(high_n_recovery):
+    """Issue 6, acceptance 1, for N: the 26 high-N cells (N 1e24-1e25, both baths) rewritten
+    as noisy curves (5-20 pN, tilt, double layer) and fitted, the cell radius given. Measured
+    (docs/inversion.md, session 5): N fitted in 17 of 26 (the 9 others flagged: Stage II
+    peaks at 0.6-2.4x the noise, or N's error is over 50 %), median error 4.1 %, worst 52 %;
+    t_c 1.1 % (22), E_e 6.6 % (23), sigma_c 1.0 % (12: Stage I found on 12 of 13 Milli-Q)."""
+    res = high_n_recovery
+    s = res["summary"]["params"]
+    assert res["summary"]["n_curves"] == 26 and res["summary"]["n_errors"] == 0
+    # N: the issue's target (median error < 20 %) where N is reported
+    assert s["N"]["n_fitted"] >= 15 and s["N"]["median_abs_error"] < 0.20
+    assert s["N"]["n_fitted"] + s["N"]["n_not_determinable"] == 26
+    # every N not reported is flagged with a reason
+    for r in res["rows"]:
+        pN = r["params"]["N"]
+        assert pN["status"] == "fitted" or pN.get("reason"), r["file"]
+    assert s["t_c"]["n_fitted"] >= 20 and s["t_c"]["median_abs_error"] < 0.05
+    assert 0.6 <= s["t_c"]["coverage_68"] <= 0.76
+    assert s["E_e"]["n_fitted"] >= 20 and s["E_e"]["median_abs_error"] < 0.10
+    assert 0.6 <= s["E_e"]["coverage_68"] <= 0.9        # conservative, as on the first box
+    assert s["sigma_c"]["n_fitted"] >= 10 and s["sigma_c"]["median_abs_error"] < 0.05
+    # at most one t_c reported wrong by more than 5 standard errors (measured: milliq_001,
+    # N 9.7e24 with no Stage I found, t_c +119 % at z = 70 and N -52 %: a wrong valley)
+    assert sum(abs(z) > 5 for z in _z(res, "t_c")) <= 1
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured shortfall (docs/inversion.md, session 5): "
+                   "N's 68 % intervals cover the truth in 7 of 17 (41 %), 3 of 17 are off by "
+                   "more than 5 standard errors; in Milli-Q N comes out 4-24 % low at z = -2 "
+                   "to -7 (and once -52 % in a wrong t_c valley): its errors are too small")
+def test_n_intervals_cover_the_truth_as_the_issue_asks(high_n_recovery):
+    s = high_n_recovery["summary"]["params"]["N"]
+    assert 0.60 <= s["coverage_68"] <= 0.76
+    assert np.mean(np.abs(_z(high_n_recovery, "N")) > 5) <= 0.1

@@ -40,3 +40,31 @@ def test_corrupt_table_is_input_error(tmp_path, capsys):
     bad.write_bytes(b"not a table")
     assert run_guarded(cli, ["surrogate", "check", str(bad)]) == 1
     assert "not a readable afmcell surrogate" in capsys.readouterr().err
+
+
+def test_check_draws_held_out_points_in_a_range(tmp_path, capsys):
+    """--range AXIS=LO:HI narrows the held-out points to a part of the table's box (the
+    default draws are unchanged); a range outside the table or a bad spec is a one-line error."""
+    from afmcell.fitting import surrogate_store as st
+    out = tmp_path / "t.npz"
+    assert run_guarded(cli, ["surrogate", "build", "--forward", "test-closed-form", "-o", str(out),
+                             "--nodes", "9", "--json"]) == 0
+    capsys.readouterr()
+    sur = st.load(out)
+    pts = sur.random_coords(200, 3, {"rho": (0.1, 0.2)})
+    rho = [p["rho"] for p in pts]
+    assert 0.1 <= min(rho) < 0.11 and 0.19 < max(rho) <= 0.2
+    assert all(0.01 <= p["K"] <= 100.0 for p in pts)
+    assert sur.random_coords(5, 3) == sur.random_coords(5, 3, {})
+    assert run_guarded(cli, ["surrogate", "check", str(out), "--n-points", "6", "--json",
+                             "--range", "rho=0.1:0.2", "--range", "K=1:10"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["ranges"] == {"rho": [0.1, 0.2], "K": [1.0, 10.0]}
+    wp = rep["worst_point"]["params"]
+    assert 0.1 <= wp["R_t"] / wp["h"] <= 0.2
+    for bad, msg in ((["--range", "rho=0.01:0.2"], "not inside"),
+                     (["--range", "x=0.1:0.2"], "no table axis"),
+                     (["--range", "rho0.1"], "AXIS=LO:HI")):
+        assert run_guarded(cli, ["surrogate", "check", str(out), "--n-points", "2", *bad]) != 0
+        err = capsys.readouterr().err
+        assert msg in err and "Traceback" not in err, err

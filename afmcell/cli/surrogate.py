@@ -13,6 +13,21 @@ def _progress(done: int, total: int) -> None:
     click.echo(f"\rsurrogate: {done}/{total} chunks", err=True, nl=done == total)
 
 
+def _parse_ranges(ranges) -> dict:
+    out = {}
+    for r in ranges:
+        name, sep, span = r.partition("=")
+        lo, sep2, hi = span.partition(":")
+        try:
+            if not (sep and sep2 and name):
+                raise ValueError
+            out[name.strip()] = (float(lo), float(hi))
+        except ValueError:
+            raise click.BadParameter(f"{r!r}: expected AXIS=LO:HI, e.g. Nv=3e-5:3e-4",
+                                     param_hint="--range") from None
+    return out
+
+
 @click.group("surrogate")
 def surrogate():
     """Build or check the surrogate (table) of a forward model.
@@ -93,12 +108,19 @@ def build(forward_name, out, nodes, depth_nodes, method, workers, scheduler, cac
 @click.option("--envelope", "envelope", type=click.Path(exists=True, dir_okay=False),
               default=None, help="a Stage III table (fe-envelope): check TABLE (fe-capsule) "
               "in series with it against the full FE model")
+@click.option("--range", "ranges", multiple=True, metavar="AXIS=LO:HI",
+              help="draw the held-out points with table axis AXIS in LO..HI (table "
+                   "coordinates, e.g. Nv=3e-5:3e-4 for N 1e24-1e25 m^-3 with v_w 3e-29); "
+                   "repeatable")
 @click.option("--strict", is_flag=True, help="exit 1 when a stage exceeds --tolerance")
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON on stdout")
-def check(table, n_points, seed, method, tolerance, workers, scheduler, envelope, strict,
-          as_json):
+def check(table, n_points, seed, method, tolerance, workers, scheduler, envelope, ranges,
+          strict, as_json):
     """Error of TABLE against fresh forward runs at held-out points, per stage."""
     from ..errors import AfmcellError
+    box = _parse_ranges(ranges)
+    if box and envelope:
+        raise click.UsageError("--range draws points of one table; not with --envelope")
     from ..fitting.surrogate_store import check as check_table, get_forward_model, load
     sur = load(table)
     fm = get_forward_model(sur.meta["forward"])
@@ -114,10 +136,12 @@ def check(table, n_points, seed, method, tolerance, workers, scheduler, envelope
         sur = CompositeSurrogate(sur, env)
         sur.meta["sha256"] = f"{sur.capsule.meta['sha256']}+{env.meta['sha256']}"
         fm = get_forward_model("fe")
-    rep = check_table(sur, fm.forward, n_points, seed, workers=workers, scheduler=scheduler)
+    rep = check_table(sur, fm.forward, n_points, seed, workers=workers, scheduler=scheduler,
+                      ranges=box or None)
     ok = rep.passes(tolerance)
     if as_json:
         echo_json({**rep.to_dict(), "table": str(table), "forward": fm.name,
+                   "ranges": {k: list(v) for k, v in box.items()},
                    "sha256": sur.meta["sha256"], "tolerance": tolerance, "passes": ok})
     else:
         click.echo(f"{table}: {fm.name}, {sur.method}, {rep.n_points} held-out points "

@@ -401,9 +401,10 @@ class Surrogate:
     def box(self) -> dict:
         return {a.name: (a.lo, a.hi, a.scale) for a in self.axes}
 
-    def random_params(self, n: int, seed) -> list:
+    def random_params(self, n: int, seed, ranges: Mapping | None = None) -> list:
         """Physical parameters of :meth:`random_coords` (held-out points for ``check``)."""
-        return [self.reduction.expand(z, self.base_params) for z in self.random_coords(n, seed)]
+        return [self.reduction.expand(z, self.base_params)
+                for z in self.random_coords(n, seed, ranges)]
 
     def check_depths(self, params: Mapping, mode: str = "midpoints"):
         """Depths [m] and normalised depths to check ``params`` at: the depth nodes, or the
@@ -412,10 +413,24 @@ class Surrogate:
         u = self.u_axis.inv(0.5 * (un[1:] + un[:-1]) if mode == "midpoints" else un)
         return u * self.reduction.reduce(params)[2], u
 
-    def random_coords(self, n: int, seed) -> list:
-        """``n`` points uniform in the transformed box (held-out points for :func:`check`)."""
+    def random_coords(self, n: int, seed, ranges: Mapping | None = None) -> list:
+        """``n`` points uniform in the transformed box (held-out points for :func:`check`);
+        ``ranges`` (``{axis: (lo, hi)}``, table coordinates) narrows axes to a part of it."""
+        ranges = dict(ranges or {})
+        unknown = sorted(set(ranges) - {a.name for a in self.axes})
+        if unknown:
+            raise ParameterError(f"no table axis {', '.join(unknown)}; axes: "
+                                 f"{', '.join(a.name for a in self.axes)}")
+        lims = []
+        for a in self.axes:
+            lo, hi = ranges.get(a.name, (a.lo, a.hi))
+            tol = 1e-9 * max(abs(a.lo), abs(a.hi))
+            if not a.lo - tol <= lo < hi <= a.hi + tol:
+                raise ParameterError(f"range {a.name} {lo:g}..{hi:g} is not inside the "
+                                     f"table's {a.lo:g}..{a.hi:g}")
+            lims.append((float(a.t(max(lo, a.lo))), float(a.t(min(hi, a.hi)))))
         rng = np.random.default_rng(seed)
-        T = np.column_stack([rng.uniform(a.t_lo, a.t_hi, n) for a in self.axes])
+        T = np.column_stack([rng.uniform(lo, hi, n) for lo, hi in lims])
         return [{a.name: float(a.inv(T[j, i])) for i, a in enumerate(self.axes)} for j in range(n)]
 
 

@@ -175,7 +175,8 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
         params = {n: (p if p.status == "fixed" else _nd(n, why)) for n, p in params.items()}
         warnings.append(why)
     else:
-        params = _bounds(params, res.best, priors, fix, model)
+        params = _bounds(params, res.best, priors, fix, model,
+                         contact_measured=prior is not None and "sigma" in prior)
         params = _separability(params, res, redchi, warnings)
         params = _with_stiffness(params, res)
     depth_env = float(np.max(model.envelope_depth(res.best, d + float(res.best.get("dx", 0.0)))))
@@ -253,10 +254,11 @@ def _refine(res, d, f, model, *, warnings, max_nfev, forward=None, **kw):
     return res
 
 
-def _bounds(params, best, priors, fix, model):
+def _bounds(params, best, priors, fix, model, contact_measured: bool = True):
     """A free parameter whose optimum lies at the bound of the box is not determined (the
     data push it outside the model's range); ``p`` and ``E_e`` compensate each other, so one
-    of them at a bound blocks both."""
+    of them at a bound blocks both. Without a measured contact ``t_c`` rests on the Stage II
+    shape that ``N`` scales, so ``N`` at a bound blocks ``t_c`` too."""
     box = {**DEFAULT_BOX, **{k: (lo, hi, DEFAULT_BOX[k][2]) for k, (lo, hi) in priors.items()}}
     out, hit = dict(params), []
     for n in NAMES:
@@ -280,6 +282,12 @@ def _bounds(params, best, priors, fix, model):
         if a in hit and out[b].status == "fitted":
             out[b] = _nd(b, f"fitted jointly with {a}, which lies at the bound of the fit box "
                             f"({out[a].reason})")
+    if "N" in hit and not contact_measured and "t_c" not in fix and \
+            out["t_c"].status == "fitted":
+        out["t_c"] = _nd("t_c", f"the contact is not resolved by a measurement, so t_c rests "
+                                f"on the Stage II shape, fitted jointly with N, which lies at the "
+                                f"bound of the fit box ({out['N'].reason}); fix t_c with "
+                                "--fix t_c=VALUE (e.g. from imaging) or N with --fix N=VALUE")
     return out
 
 

@@ -134,8 +134,9 @@ def _z(res, name):
 def test_recovery_of_n_where_stage2_stands_above_the_noise(high_n_recovery):
     """Issue 6, acceptance 1, for N: the 26 high-N cells (N 1e24-1e25, both baths) rewritten
     as noisy curves (5-20 pN, tilt, double layer) and fitted, the cell radius given. Measured
-    (docs/inversion.md, session 5): N fitted in 17 of 26 (the 9 others flagged: Stage II
-    peaks at 0.6-2.4x the noise, or N's error is over 50 %), median error 4.1 %, worst 52 %;
+    (docs/inversion.md, session 5, with the Stage I residual baseline carried under the
+    contact): N fitted in 17 of 26 (the 9 others flagged: Stage II peaks at 0.6-2.4x the
+    noise, or N's error is over 50 %), median error 1.5 %, worst 52 %, coverage 65 %;
     t_c 1.1 % (22), E_e 6.6 % (23), sigma_c 1.0 % (12: Stage I found on 12 of 13 Milli-Q)."""
     res = high_n_recovery
     s = res["summary"]["params"]
@@ -158,11 +159,12 @@ def test_recovery_of_n_where_stage2_stands_above_the_noise(high_n_recovery):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured shortfall (docs/inversion.md, session 5): "
-                   "N's 68 % intervals cover the truth in 7 of 17 (41 %), 3 of 17 are off by "
-                   "more than 5 standard errors; in Milli-Q N comes out 4-24 % low at z = -2 "
-                   "to -7 (and once -52 % in a wrong t_c valley): its errors are too small")
 def test_n_intervals_cover_the_truth_as_the_issue_asks(high_n_recovery):
+    """N's 68 % intervals cover the truth in 60-76 % of the fitted cases (measured: 11 of 17,
+    65 %), and at most 10 % are off by more than 5 standard errors (measured: 1 of 17,
+    milliq_001). Before the Stage I residual baseline was carried under the contact every
+    Milli-Q N came out 4-24 % low (0 of 8 covered, 41 % overall): that baseline, a few pN at
+    the contact, is 10-50 % of the capsule's force at N ~ 1e24."""
     s = high_n_recovery["summary"]["params"]["N"]
     assert 0.60 <= s["coverage_68"] <= 0.76
     assert np.mean(np.abs(_z(high_n_recovery, "N")) > 5) <= 0.1

@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 
@@ -105,6 +107,11 @@ def test_joint_baseline_removes_tilt_bias():
     assert abs(fixed.sigma_c + 2e-4) < 3 * fixed.sigma_c_stderr
     assert fixed.baseline["tilt"] == pytest.approx(2e-11 / 1e-6, rel=0.3)
     assert "sigma_c|baseline_tilt" in fixed.correlations
+    # its level at the contact (h = 0: -15 pN here), which the Stage II/III fit carries on
+    # under the contact (a few pN there is 10-50 % of a capsule's force at N ~ 1e24)
+    se0 = math.hypot(fixed.baseline["offset_stderr"], 0.6e-6 * fixed.baseline["tilt_stderr"])
+    assert fixed.baseline["at_contact"] == pytest.approx(-1.5e-11, abs=max(3 * se0, 2e-12))
+    assert biased.baseline["at_contact"] == 0.0
 
 
 def _plateau_curve(rng, shift=3e-9, sigma=10e-12):

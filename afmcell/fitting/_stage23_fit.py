@@ -133,7 +133,12 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
                         f"tip is {R_t * 1e9:.3g} nm: Stage III forces carry that difference")
     F_dl0 = fit1.force_at_contact if fit1.status == "fitted" and fit1.force_at_contact \
         else 0.0
-    dl = (lambda dd: np.full(np.shape(dd), F_dl0)) if F_dl0 else None
+    # the residual baseline the Stage I fit found (offset and tilt in the separation) goes on
+    # under the contact: its level at the contact and its tilt, continued over the depth
+    base1 = fit1.baseline if fit1.status == "fitted" else {}
+    b0, b1 = float(base1.get("at_contact") or 0.0), float(base1.get("tilt") or 0.0)
+    dl = (lambda dd: F_dl0 + b0 - b1 * np.asarray(dd, dtype=float)) \
+        if (F_dl0 or b0 or b1) else None
     nu_c = float(st.poisson)
 
     scale = _stage3_noise_scale(d, f, noise, None if no3 else s3.start)
@@ -162,7 +167,8 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
                         "there is no optimum to polish (fix t_c to refine the others)")
     gel = res.models["gel"]
     gel.update(model.describe(), cell_radius=R, cell_radius_source=R_src, c0_source=c0_src,
-               double_layer_after_contact=F_dl0, held_at_table1=held)
+               double_layer_after_contact=F_dl0, held_at_table1=held,
+               stage1_baseline_after_contact={"at_contact": b0, "tilt": b1})
     params = {n: replace(p, model=MODEL) for n, p in res.parameters.items()}
     for n, v in held.items():
         params[n] = _nd(n, f"no Stage III (the steep linear part where the tip presses the "

@@ -205,7 +205,11 @@ def fit_stage1(h, force, noise_rms, *, model: str = "eq20", lambda_D: float | No
                                "offset": float(res.params["c0"].value) * sig,
                                "offset_stderr": _se(res.params["c0"], sig),
                                "tilt": float(res.params["c1"].value) * sig / h_half,
-                               "tilt_stderr": _se(res.params["c1"], sig / h_half)})
+                               "tilt_stderr": _se(res.params["c1"], sig / h_half),
+                               # the residual baseline at the (fitted) contact, h - dh = 0
+                               "at_contact": float(res.params["c0"].value
+                                                   + res.params["c1"].value * (dh - h_mid)
+                                                   / h_half) * sig})
 
 
 def _se(p, scale):

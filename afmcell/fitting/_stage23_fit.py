@@ -133,7 +133,12 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
                         f"tip is {R_t * 1e9:.3g} nm: Stage III forces carry that difference")
     F_dl0 = fit1.force_at_contact if fit1.status == "fitted" and fit1.force_at_contact \
         else 0.0
-    dl = (lambda dd: np.full(np.shape(dd), F_dl0)) if F_dl0 else None
+    # the residual baseline the Stage I fit found (offset and tilt in the separation) goes on
+    # under the contact: its level at the contact and its tilt, continued over the depth
+    base1 = fit1.baseline if fit1.status == "fitted" else {}
+    b0, b1 = float(base1.get("at_contact") or 0.0), float(base1.get("tilt") or 0.0)
+    dl = (lambda dd: F_dl0 + b0 - b1 * np.asarray(dd, dtype=float)) \
+        if (F_dl0 or b0 or b1) else None
     nu_c = float(st.poisson)
 
     scale = _stage3_noise_scale(d, f, noise, None if no3 else s3.start)
@@ -162,7 +167,8 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
                         "there is no optimum to polish (fix t_c to refine the others)")
     gel = res.models["gel"]
     gel.update(model.describe(), cell_radius=R, cell_radius_source=R_src, c0_source=c0_src,
-               double_layer_after_contact=F_dl0, held_at_table1=held)
+               double_layer_after_contact=F_dl0, held_at_table1=held,
+               stage1_baseline_after_contact={"at_contact": b0, "tilt": b1})
     params = {n: replace(p, model=MODEL) for n, p in res.parameters.items()}
     for n, v in held.items():
         params[n] = _nd(n, f"no Stage III (the steep linear part where the tip presses the "
@@ -175,7 +181,8 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
         params = {n: (p if p.status == "fixed" else _nd(n, why)) for n, p in params.items()}
         warnings.append(why)
     else:
-        params = _bounds(params, res.best, priors, fix, model)
+        params = _bounds(params, res.best, priors, fix, model,
+                         contact_measured=prior is not None and "sigma" in prior)
         params = _separability(params, res, redchi, warnings)
         params = _with_stiffness(params, res)
     depth_env = float(np.max(model.envelope_depth(res.best, d + float(res.best.get("dx", 0.0)))))
@@ -253,10 +260,11 @@ def _refine(res, d, f, model, *, warnings, max_nfev, forward=None, **kw):
     return res
 
 
-def _bounds(params, best, priors, fix, model):
+def _bounds(params, best, priors, fix, model, contact_measured: bool = True):
     """A free parameter whose optimum lies at the bound of the box is not determined (the
     data push it outside the model's range); ``p`` and ``E_e`` compensate each other, so one
-    of them at a bound blocks both."""
+    of them at a bound blocks both. Without a measured contact ``t_c`` rests on the Stage II
+    shape that ``N`` scales, so ``N`` at a bound blocks ``t_c`` too."""
     box = {**DEFAULT_BOX, **{k: (lo, hi, DEFAULT_BOX[k][2]) for k, (lo, hi) in priors.items()}}
     out, hit = dict(params), []
     for n in NAMES:
@@ -280,6 +288,12 @@ def _bounds(params, best, priors, fix, model):
         if a in hit and out[b].status == "fitted":
             out[b] = _nd(b, f"fitted jointly with {a}, which lies at the bound of the fit box "
                             f"({out[a].reason})")
+    if "N" in hit and not contact_measured and "t_c" not in fix and \
+            out["t_c"].status == "fitted":
+        out["t_c"] = _nd("t_c", f"the contact is not resolved by a measurement, so t_c rests "
+                                f"on the Stage II shape, fitted jointly with N, which lies at the "
+                                f"bound of the fit box ({out['N'].reason}); fix t_c with "
+                                "--fix t_c=VALUE (e.g. from imaging) or N with --fix N=VALUE")
     return out
 
 

@@ -117,3 +117,23 @@ def test_fix_hints_parse_back_to_the_defaults():
         opt, val = ident.fix_hint(n).split(" ")[1].split("=")
         assert opt == n
         assert parse_quantity(val, PARAMS[n].unit) == pytest.approx(PARAMS[n].default)
+
+
+def test_propagate_steps_one_sided_at_the_edge_of_the_model():
+    """At an optimum on the model's limit (session 5: the envelope table's turgor strain)
+    one side of the central difference is outside: the derivative is taken on the other."""
+    from afmcell.errors import ParameterError
+    from afmcell.fitting.identify import propagate
+
+    def f(z):
+        if z[0] > 1.0:
+            raise ParameterError("outside the table")
+        return 3.0 * z[0] + z[1] ** 2
+    val, se = propagate(f, [1.0, 2.0], np.diag([0.01, 0.04]), rel_step=1e-6)
+    assert val == pytest.approx(7.0)
+    assert se == pytest.approx(np.sqrt(9 * 0.01 + 16 * 0.04), rel=1e-4)
+
+    def g(z):
+        raise ParameterError("nowhere")
+    with pytest.raises(ParameterError):
+        propagate(lambda z: 1.0 if z[0] == 0.5 else g(z), [0.5], np.eye(1))

@@ -28,6 +28,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from ..errors import AfmcellError
 from ..params import PARAMS
 from ..units import format_quantity
 from .results import ParamResult
@@ -243,16 +244,32 @@ def best_combination(names, values, cov, *, log: bool = True) -> dict:
 
 
 def propagate(func: Callable, x, cov, *, rel_step: float = 1e-6) -> tuple[float, float]:
-    """Value and standard error of ``func(x)`` by the delta method (central differences)."""
+    """Value and standard error of ``func(x)`` by the delta method (central differences).
+
+    Where a step leaves the model's range (``func`` raises an afmcell error, e.g. past the
+    envelope table's turgor strain at an optimum on that limit), the difference is one-sided
+    on the other side; if both sides fail, the error is raised."""
     x = np.asarray(x, dtype=float)
     f0 = float(func(x))
     g = np.empty_like(x)
+
+    def at(z):
+        try:
+            return float(func(z))
+        except AfmcellError:
+            return None
     for i in range(x.size):
         h = rel_step * max(abs(x[i]), 1.0)
         xp, xm = x.copy(), x.copy()
         xp[i] += h
         xm[i] -= h
-        g[i] = (float(func(xp)) - float(func(xm))) / (2 * h)
+        fp, fm = at(xp), at(xm)
+        if fp is not None and fm is not None:
+            g[i] = (fp - fm) / (2 * h)
+        elif fp is not None or fm is not None:
+            g[i] = (fp - f0) / h if fp is not None else (f0 - fm) / h
+        else:
+            func(xp)                      # both sides fail: raise the model's error
     var = float(g @ np.asarray(cov, dtype=float) @ g)
     return f0, math.sqrt(max(var, 0.0))
 

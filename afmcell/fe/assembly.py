@@ -100,7 +100,8 @@ def edge_map(pattern: Pattern, edges: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- threads
 
 _POOL: ThreadPoolExecutor | None = None
-#: below this many elements the element loop stays on one thread (a dispatch costs ~50 us)
+#: below this many elements the element loop stays on one thread (waking the helper
+#: thread costs 70-300 us on this VM: docs/fe_bench.md, session 5)
 PARALLEL_MIN_ELEMENTS = 400
 
 
@@ -131,26 +132,20 @@ def split_elements(mesh_nodes: np.ndarray, elems: np.ndarray):
     centre, r, z or the element index) that leaves the smallest S.
     """
     c = mesh_nodes[elems].mean(axis=1)
-    keys = [np.arctan2(c[:, 0], c[:, 1]), c[:, 0], c[:, 1], np.arange(len(elems))]
-    best = None
-    for key in keys:
-        order = np.argsort(key, kind="stable")
-        h = len(order) // 2
+
+    def cut(order, h):
         a, rest = order[:h], order[h:]
         touched = np.zeros(mesh_nodes.shape[0], dtype=bool)
         touched[elems[a].ravel()] = True
         in_s = touched[elems[rest]].any(axis=1)
-        cand = (np.sort(a), np.sort(rest[~in_s]), np.sort(rest[in_s]))
-        if best is None or cand[2].size < best[2].size:
-            best = cand + (order,)
+        return np.sort(a), np.sort(rest[~in_s]), np.sort(rest[in_s])
+
+    keys = [np.arctan2(c[:, 0], c[:, 1]), c[:, 0], c[:, 1], np.arange(len(elems))]
+    orders = [np.argsort(key, kind="stable") for key in keys]
+    sep = [cut(o, len(o) // 2)[2].size for o in orders]
+    best = int(np.argmin(sep))
     # second pass: move the cut so that A and B (without S) are about equal
-    order = best[3]
-    h = (len(order) - best[2].size) // 2
-    a, rest = order[:h], order[h:]
-    touched = np.zeros(mesh_nodes.shape[0], dtype=bool)
-    touched[elems[a].ravel()] = True
-    in_s = touched[elems[rest]].any(axis=1)
-    return np.sort(a), np.sort(rest[~in_s]), np.sort(rest[in_s])
+    return cut(orders[best], (len(elems) - sep[best]) // 2)
 
 
 @dataclass

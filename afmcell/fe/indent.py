@@ -226,11 +226,9 @@ def _stall_diagnosis(pb: Problem, u, z_tip: float, d: float) -> str:
     the equilibrium path is unstable there (a crease, or mesh distortion under the tip), and
     no step size continues it. Positive: the solver stalled on a stable state."""
     pb.set_tip(z_tip)
-    ev = pb.evaluate(u, 2)
-    if ev.status != 0:
+    vals, msg = _state_eigenvalues(pb, u, 2)
+    if vals is None:
         return ""
-    pb.cons.apply(ev.R, ev.data)
-    vals, msg = smallest_eigenvalues(pb, ev, 2)
     if not np.isfinite(vals[0]):
         return f"; eigenvalue check at {d:.4g} m failed ({msg})"
     if vals[0] < 0:
@@ -239,6 +237,15 @@ def _stall_diagnosis(pb: Problem, u, z_tip: float, d: float) -> str:
                 "or mesh distortion under the tip)")
     return (f"; the tangent at the last converged state ({d:.4g} m) is positive definite "
             f"(smallest scaled eigenvalue {vals[0]:.3g}): the solver stalled on a stable state")
+
+
+def _state_eigenvalues(pb: Problem, u, k: int):
+    """Smallest ``k`` eigenvalues of the constrained tangent at ``u`` (None if invalid)."""
+    ev = pb.evaluate(u, 2)
+    if ev.status != 0:
+        return None, ""
+    pb.cons.apply(ev.R, ev.data)
+    return smallest_eigenvalues(pb, ev, k)
 
 
 def smallest_eigenvalues(problem: Problem, ev: Evaluation, k: int = 4):
@@ -478,9 +485,7 @@ def indent(mesh, materials, tip: Tip, depths, *, pressure: float = 0.0,
                          ("film_force", pb.film_force())):
             path[key].append(val)
         if opts.eig_every and n_inc % opts.eig_every == 0:
-            evk = pb.evaluate(u, 2)
-            pb.cons.apply(evk.R, evk.data)
-            vals, msg = smallest_eigenvalues(pb, evk, opts.eig_k)
+            vals, msg = _state_eigenvalues(pb, u, opts.eig_k)
             eig.append((d, vals, msg))
             if np.isfinite(vals[0]) and vals[0] < 0 and not any("eigenvalue" in w_
                                                                  for w_ in warnings):

@@ -168,8 +168,7 @@ def pardiso_threads(n: int | None = None) -> int:
 
 def _follow_fe_threads() -> int:
     """PARDISO's thread count set to the FE runs' (unless MKL's variables decide it)."""
-    _mkl_pardiso()
-    have = int(_MKL_LIB.MKL_Domain_Get_Max_Threads(ctypes.c_int(_DOMAIN_PARDISO)))
+    have = pardiso_threads()
     if _mkl_env_threads():
         return have
     want = fe_threads()

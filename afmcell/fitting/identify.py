@@ -255,21 +255,21 @@ def propagate(func: Callable, x, cov, *, rel_step: float = 1e-6) -> tuple[float,
 
     def at(z):
         try:
-            return float(func(z))
-        except AfmcellError:
-            return None
+            return float(func(z)), None
+        except AfmcellError as err:
+            return None, err
     for i in range(x.size):
         h = rel_step * max(abs(x[i]), 1.0)
         xp, xm = x.copy(), x.copy()
         xp[i] += h
         xm[i] -= h
-        fp, fm = at(xp), at(xm)
+        (fp, err), (fm, _) = at(xp), at(xm)
         if fp is not None and fm is not None:
             g[i] = (fp - fm) / (2 * h)
         elif fp is not None or fm is not None:
             g[i] = (fp - f0) / h if fp is not None else (f0 - fm) / h
         else:
-            func(xp)                      # both sides fail: raise the model's error
+            raise err                     # both sides outside the model's range
     var = float(g @ np.asarray(cov, dtype=float) @ g)
     return f0, math.sqrt(max(var, 0.0))
 

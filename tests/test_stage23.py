@@ -364,3 +364,81 @@ def test_n_at_the_box_bound_blocks_t_c_only_without_a_measured_contact():
     assert kept["N"].status == "not_determinable" and kept["t_c"].status == "fitted"
     inside = _bounds(params, dict(best, N=3e24), {}, {}, model, contact_measured=False)
     assert inside["t_c"].status == "fitted" and inside["N"].status == "fitted"
+
+
+def toy_contact(params, d):
+    """``toy_fixed_onset`` with no force before contact (depth < 0), as the cell model."""
+    return toy_fixed_onset(params, np.clip(d, 0.0, None))
+
+
+def _tail_data(seed, *, shift, A, lam=100e-9, true=TRUE, n=400):
+    """Depths from an onset of force ``shift`` before the true contact (the double layer's
+    tail, ``A exp(-h/lam)``, rises first), from 150 nm before that onset: true depth d - shift."""
+    rng = np.random.default_rng(seed)
+    d = np.linspace(-150e-9, true["t_c"] + 150e-9 + shift, n)
+    z = d - shift
+    f = toy_contact(true, z) + A * np.exp(-np.clip(-z, 0.0, None) / lam)
+    return d, f + NOISE * rng.standard_normal(n)
+
+
+def test_free_double_layer_finds_the_contact_behind_its_tail():
+    """A curve whose Stage I was not segmented: the double layer's tail (150 pN at contact,
+    lambda_D = 100 nm) rises before the capsule does and the onset of force lies 100 nm before
+    the contact. Without the double layer the fit reads the tail as capsule (chi^2 worse by
+    far more than the parameter count, t_c off); with it free (``double_layer_free``) the
+    amplitude, the contact (dx = -100 nm) and t_c come back within 3 standard errors."""
+    d, f = _tail_data(21, shift=100e-9, A=150e-12)
+    fix = {"E_e": TRUE["E_e"], "p": TRUE["p"]}
+    kw = dict(noise=NOISE, starts=4, seed=0, fix=fix, compare=False)
+    r0 = stage23.fit_stage23(d, f, toy_contact, contact={"lo": -300e-9, "hi": 400e-9}, **kw)
+    r = stage23.fit_stage23(d, f, toy_contact, contact={"lo": -300e-9, "hi": 400e-9},
+                            double_layer_free={"decay": 100e-9, "max": 400e-12}, **kw)
+    g0, g = r0.models["gel"], r.models["gel"]
+    assert g0["chisqr"] - g["chisqr"] > 50 and g0["double_layer_joint"] is None
+    j, cs, tc = g["double_layer_joint"], g["contact_shift"], r.parameters["t_c"]
+    assert abs(j["force_at_contact"] - 150e-12) < 3 * j["stderr"] < 30e-12
+    assert abs(cs["value"] + 100e-9) < 3 * cs["stderr"] < 15e-9
+    assert tc.status == "fitted" and abs(tc.value - TRUE["t_c"]) < 3 * tc.stderr
+    assert "A_dl" not in r.parameters and "A_dl" not in g["identifiability"]
+    t0 = r0.parameters["t_c"]
+    assert t0.value is None or abs(t0.value - TRUE["t_c"]) > 3 * (t0.stderr or 0) + 10e-9
+
+
+def test_free_double_layer_stays_at_zero_without_one():
+    """The same curve without a double layer: the free amplitude is within 3 standard errors
+    of zero (the pipeline then reports no sigma_c from it) and t_c is as without it."""
+    d, f = _tail_data(22, shift=0.0, A=0.0)
+    fix = {"E_e": TRUE["E_e"], "p": TRUE["p"]}
+    r = stage23.fit_stage23(d, f, toy_contact, noise=NOISE, starts=4, seed=0, fix=fix,
+                            compare=False, contact={"lo": -300e-9, "hi": 400e-9},
+                            double_layer_free={"decay": 100e-9, "max": 400e-12})
+    j, tc = r.models["gel"]["double_layer_joint"], r.parameters["t_c"]
+    assert j["force_at_contact"] < 3 * j["stderr"]
+    assert tc.status == "fitted" and abs(tc.value - TRUE["t_c"]) < 3 * tc.stderr
+
+
+def test_a_bound_hitter_already_not_determined_still_blocks_its_partner():
+    """_bounds: E_e at its bound with a verdict already given (a large error) leaves p to absorb
+    the Stage III slope, so p is not reported (a real JPK cell curve got p "fitted" at 92 +-
+    34 kPa that way); p at its upper bound blocks E_e the same way; p at its lower bound does
+    not (the turgor's part of the stiffness vanishes there and the slope fixes E_e)."""
+    from types import SimpleNamespace
+    from afmcell.fitting._stage23_fit import _bounds
+    from afmcell.fitting.results import ParamResult
+    model = SimpleNamespace(base={"R": 350e-9, "t_e": 26e-9}, s_max=0.3)
+
+    def params(best, nd):
+        return {n: (ParamResult(n, None, "", "not_determinable", reason="large error")
+                    if n == nd else ParamResult(n, v, "", "fitted", stderr=0.01 * v))
+                for n, v in best.items()}
+    best = {"t_c": 150e-9, "N": 3e24, "p": 9e4, "E_e": 5e6}
+    out = _bounds(params(best, "E_e"), best, {}, {}, model)
+    assert out["p"].status == "not_determinable" and "compensates" in out["p"].reason
+    assert out["E_e"].reason == "large error"
+    best = {"t_c": 150e-9, "N": 3e24, "p": 5e5, "E_e": 2e8}
+    out = _bounds(params(best, "p"), best, {}, {}, model)
+    assert out["E_e"].status == "not_determinable"
+    best = {"t_c": 150e-9, "N": 3e24, "p": 1e3, "E_e": 2e8}
+    out = _bounds(params(best, "p"), best, {}, {}, model)
+    assert out["E_e"].status == "fitted"
+    assert out["t_c"].status == out["N"].status == "fitted"

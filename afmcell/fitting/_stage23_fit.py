@@ -30,6 +30,7 @@ import numpy as np
 
 from ..errors import AfmcellError
 from ..params import PARAMS, medium as get_medium
+from ..physics import double_layer as dl_physics
 from .cell_model import CAPSULE_LABEL, CellModel
 from .results import CurveData, ParamResult
 from .stage23 import DEFAULT_BOX, NAMES, _coords, at_bound, fit_stage23
@@ -49,6 +50,11 @@ MISFIT_REDCHI = 25.0      # residual rms above 5x the noise: the model does not 
 SEPARATION_CORR = 0.99
 REDCHI_OK = 2.0
 MODEL = f"Stage II/III fit (envelope: FE table; {CAPSULE_LABEL})"
+#: the free double layer of a curve without a Stage I fit (joint_double_layer): the Debye length
+#: it needs, and its amplitude's signal-to-error ratio for sigma_c to be reported from it
+DL_JOINT_MIN_DECAY = 5e-9
+DL_JOINT_MIN_STEPS = 5.0
+DL_JOINT_MIN_SNR = 3.0
 
 
 def _nd(name, reason):
@@ -85,10 +91,24 @@ def contact_prior(method: str, stderr: float | None) -> dict:
     return {"lo": lo, "hi": float(DEFAULT_BOX["t_c"][1])}
 
 
-def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact=None):
+def joint_double_layer(fit1, prior, decay, step) -> bool:
+    """Whether the Stage II/III fit carries the double layer as a free term: Stage I was not
+    fitted, the contact is not measured (its tail may then merge with Stage II: a long Debye
+    length and a stiff capsule, docs/inversion.md) and the Debye length spans at least
+    ``DL_JOINT_MIN_STEPS`` sampling steps and ``DL_JOINT_MIN_DECAY`` (a shorter tail cannot be
+    told from the capsule's first nanometres, and it carries no force worth a parameter)."""
+    if fit1.status == "fitted" or prior is None or "hi" not in prior or not decay:
+        return False
+    return decay >= max(DL_JOINT_MIN_DECAY, DL_JOINT_MIN_STEPS * (step or 0.0))
+
+
+def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact=None,
+        debye_length=None, sampling_step=None):
     """Returns ``(parameters, models, curves, correlations, warnings)`` for the FitResult.
 
-    ``contact``: ``(method, stderr)`` of the contact point (:func:`contact_prior`)."""
+    ``contact``: ``(method, stderr)`` of the contact point (:func:`contact_prior`);
+    ``debye_length``, ``sampling_step`` [m]: for the free double layer
+    (:func:`joint_double_layer`)."""
     st = settings
     empty = ({}, {}, {}, [])
     if not st.stage23:
@@ -142,6 +162,16 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
     nu_c = float(st.poisson)
 
     scale = _stage3_noise_scale(d, f, noise, None if no3 else s3.start)
+    dl_free = None
+    if joint_double_layer(fit1, prior, debye_length, sampling_step):
+        # its amplitude (the force at contact) is at most the force where Stage III begins
+        upto = d <= -float(s3.start) if not no3 and s3.start is not None else np.ones_like(d, bool)
+        dl_free = {"decay": float(debye_length),
+                   "max": 1.2 * max(float(np.max(f[upto])), 3.0 * noise)}
+        # the onset of force may then be the double layer's: the contact may lie as far
+        # after it as the tail of the largest double layer stands above the noise
+        prior = dict(prior, lo=min(prior["lo"], -float(debye_length)
+                                   * math.log(max(dl_free["max"] / noise, math.e))))
 
     def hertz(dd, E):
         return 4.0 / 3.0 * E / (1 - nu_c ** 2) * math.sqrt(R_t) * np.asarray(dd) ** 1.5
@@ -153,7 +183,7 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
                           model_rel_error=MODEL_REL_ERROR,
                           contact=prior, noise_scale=scale,
                           onset=(-float(s3.start) + FILM_GUESS) if not no3 and s3.start is not None
-                          and s3.start < 0 else None)
+                          and s3.start < 0 else None, double_layer_free=dl_free)
     except AfmcellError as err:
         return (_all_nd(f"the Stage II/III fit failed: {err}"), *empty)
     if st.refine == "fe" and res.parameters["t_c"].value is not None:
@@ -161,7 +191,7 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
                       model_rel_error=MODEL_REL_ERROR,
                       double_layer=dl, other_params={"R": R},
                       contact=prior, noise_scale=scale, max_nfev=int(st.refine_max_nfev),
-                      warnings=warnings)
+                      warnings=warnings, double_layer_free=dl_free)
     elif st.refine == "fe":
         warnings.append("--refine fe not run: t_c is not determined by the surrogate fit, so "
                         "there is no optimum to polish (fix t_c to refine the others)")
@@ -181,8 +211,8 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
         params = {n: (p if p.status == "fixed" else _nd(n, why)) for n, p in params.items()}
         warnings.append(why)
     else:
-        params = _bounds(params, res.best, priors, fix, model,
-                         contact_measured=prior is not None and "sigma" in prior)
+        measured = prior is not None and ("sigma" in prior or joint_dl_resolved(gel))
+        params = _bounds(params, res.best, priors, fix, model, contact_measured=measured)
         params = _separability(params, res, redchi, warnings)
         params = _with_stiffness(params, res)
     depth_env = float(np.max(model.envelope_depth(res.best, d + float(res.best.get("dx", 0.0)))))
@@ -193,6 +223,55 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
                         "linearly beyond it")
     curves = {k: CurveData(v.x, v.y, v.x_unit, v.y_unit, v.label) for k, v in res.curves.items()}
     return params, res.models, curves, dict(res.correlations), warnings + list(res.warnings)
+
+
+def joint_dl_resolved(gel: dict) -> bool:
+    """Whether the Stage II/III fit's free double layer stands ``DL_JOINT_MIN_SNR`` standard
+    errors above zero and at contact ``DL_JOINT_MIN_SNR`` noise rms above zero (as Stage I
+    counts as present), off the bound of its range, with the model describing the curve
+    (``chi2_red <= REDCHI_OK``: a free amplitude must not absorb a misfit of the cell model):
+    then its end marks the contact."""
+    j = gel.get("double_layer_joint")
+    if not j:
+        return False
+    a, se = j["force_at_contact"], j["stderr"]
+    return bool(se > 0 and math.isfinite(se) and a >= DL_JOINT_MIN_SNR * max(se, j["noise"])
+                and not j["at_bound"] and gel.get("redchi", math.inf) <= REDCHI_OK)
+
+
+def joint_sigma_c(gel: dict, *, model: str, R_t, half_angle, sigma_t, eps_r,
+                  absent_reason: str | None):
+    """``sigma_c`` from the free double layer of the Stage II/III fit (``gel`` its models
+    entry), or ``None`` where it ran without one. Reported ``fitted`` only where
+    :func:`joint_dl_resolved`; otherwise ``not_determinable`` with Stage I's reason and why
+    the joint fit does not determine it."""
+    j = gel.get("double_layer_joint")
+    if not j:
+        return None
+    a, se, lam = j["force_at_contact"], j["stderr"], j["decay_length"]
+    label = ("joint double layer of the Stage II/III fit (Stage I not segmented: its tail "
+             "merges with Stage II), " + model)
+    kw = dict(sigma_t=sigma_t, R_t=R_t, eps_r=eps_r, half_angle=half_angle)
+    ok = joint_dl_resolved(gel)
+    if ok:
+        try:
+            s = dl_physics.sigma_for_contact_force(model, a, lam, **kw)
+            ds = abs(dl_physics.sigma_for_contact_force(model, a + se, lam, **kw) - s)
+        except ValueError as err:
+            ok, why = False, str(err)
+    else:
+        why = (f"its amplitude at contact {a * 1e12:.3g} +- {se * 1e12:.2g} pN is not "
+               f"{DL_JOINT_MIN_SNR:g} standard errors and {DL_JOINT_MIN_SNR:g} x the noise "
+               f"({j['noise'] * 1e12:.3g} pN) above zero"
+               + (" (at the bound of its range)" if j["at_bound"] else ""))
+        if gel.get("redchi", math.inf) > REDCHI_OK:
+            why = (f"the cell model misses the curve (chi2_red = {gel.get('redchi'):.3g} > "
+                   f"{REDCHI_OK:g}), so a free amplitude may absorb the misfit")
+    if ok:
+        return ParamResult("sigma_c", s, "C/m^2", "fitted", ds, model=label)
+    reason = (f"{absent_reason or 'no Stage I'}; the Stage II/III fit with the double layer free "
+              f"does not determine it either: {why}")
+    return ParamResult("sigma_c", None, "C/m^2", "not_determinable", reason=reason, model=label)
 
 
 def _stage3_noise_scale(d, f, noise, s3_start, window: int = 21):
@@ -263,36 +342,45 @@ def _refine(res, d, f, model, *, warnings, max_nfev, forward=None, **kw):
 def _bounds(params, best, priors, fix, model, contact_measured: bool = True):
     """A free parameter whose optimum lies at the bound of the box is not determined (the
     data push it outside the model's range); ``p`` and ``E_e`` compensate each other, so one
-    of them at a bound blocks both. Without a measured contact ``t_c`` rests on the Stage II
-    shape that ``N`` scales, so ``N`` at a bound blocks ``t_c`` too."""
+    of them at a bound blocks both. That holds too for a bound-hitter already not determined
+    for another reason (e.g. E_e at 5 MPa with a large error leaves p to absorb the slope),
+    except ``p`` at its lower bound: there the turgor's part of the Stage III stiffness
+    vanishes (``g(tau) -> 1``) and the slope fixes ``E_e`` alone. Without a measured contact
+    ``t_c`` rests on the Stage II shape that ``N`` scales, so ``N`` at a bound blocks ``t_c``
+    too."""
     box = {**DEFAULT_BOX, **{k: (lo, hi, DEFAULT_BOX[k][2]) for k, (lo, hi) in priors.items()}}
-    out, hit = dict(params), []
+    out, hit = dict(params), {}
     for n in NAMES:
-        if n in fix or params[n].status in ("fixed", "not_determinable"):
-            continue                    # a verdict already given (e.g. within the noise) stays
+        if n in fix or params[n].status == "fixed":
+            continue
         lo, hi, scale = box[n]
         v = float(best[n])
-        if at_bound(v, lo, hi, scale):
-            hit.append(n)
-            out[n] = _nd(n, f"{n} = {v:.4g} {PARAMS[n].unit} lies at the bound of the fit box "
-                            f"[{lo:g}, {hi:g}] {PARAMS[n].unit}: the data push it outside the "
-                            "model's range")
+        if not at_bound(v, lo, hi, scale):
+            continue
+        where = (f"{n} = {v:.4g} {PARAMS[n].unit} lies at the bound of the fit box "
+                 f"[{lo:g}, {hi:g}] {PARAMS[n].unit}")
+        if params[n].status == "not_determinable":
+            # a verdict already given (e.g. within the noise) stays; it still blocks its partner
+            near_lo = v <= (math.sqrt(lo * hi) if scale == "log" else 0.5 * (lo + hi))
+            if n == "E_e" or (n == "p" and not near_lo):
+                hit[n] = where
+            continue
+        hit[n] = where
+        out[n] = _nd(n, where + ": the data push it outside the model's range")
     full = {**model.base, **best}
     s_best = float(full["p"]) * float(full["R"]) / (float(full["E_e"]) * float(full["t_e"]))
     if s_best > model.s_max * (1 - 2e-3) and "p" not in fix and "E_e" not in fix:
-        hit.append("p")
-        out["p"] = _nd("p", f"the turgor strain p R/(E_e t_e) = {s_best:.3g} lies at the "
-                            f"envelope table's limit {model.s_max:g} (near the inflation limit "
-                            "of the envelope): the data push it outside the model's range")
+        hit["p"] = (f"the turgor strain p R/(E_e t_e) = {s_best:.3g} lies at the envelope "
+                    f"table's limit {model.s_max:g} (near the inflation limit of the envelope)")
+        out["p"] = _nd("p", hit["p"] + ": the data push it outside the model's range")
     for a, b in (("p", "E_e"), ("E_e", "p")):
         if a in hit and out[b].status == "fitted":
-            out[b] = _nd(b, f"fitted jointly with {a}, which lies at the bound of the fit box "
-                            f"({out[a].reason})")
+            out[b] = _nd(b, f"fitted jointly with {a}, which it compensates: {hit[a]}")
     if "N" in hit and not contact_measured and "t_c" not in fix and \
             out["t_c"].status == "fitted":
         out["t_c"] = _nd("t_c", f"the contact is not resolved by a measurement, so t_c rests "
                                 f"on the Stage II shape, fitted jointly with N, which lies at the "
-                                f"bound of the fit box ({out['N'].reason}); fix t_c with "
+                                f"bound of the fit box ({hit['N']}); fix t_c with "
                                 "--fix t_c=VALUE (e.g. from imaging) or N with --fix N=VALUE")
     return out
 

@@ -103,6 +103,26 @@ def _refine_stage1_start(stages, fit1, noise, threshold):
     return tuple(out)
 
 
+def _joint_contact_shift(gel) -> tuple[float, float]:
+    """The contact found by the Stage II/III fit with the double layer free, as a shift of the
+    current reference, and its standard error (the fit's ``dx``: its model depth is the
+    measured depth + dx, so its contact lies dx farther out)."""
+    cs = gel["contact_shift"]
+    return float(cs["value"]), float(cs["stderr"])
+
+
+def _joint_stage1(stages, gel, noise, threshold, e_c):
+    """Stage I from the joint fit's double layer: from where its force falls to
+    ``threshold * noise`` (``h = lambda ln(A / (threshold noise))``) to the contact."""
+    j = gel["double_layer_joint"]
+    a, lam = j["force_at_contact"], j["decay_length"]
+    ratio = a / (threshold * noise)
+    h1 = lam * math.log(ratio) if ratio > 1 else 0.0
+    e1 = math.hypot(lam * j["stderr"] / a, e_c)
+    return tuple(StageResult("I", True, h1, 0.0, e1, e_c) if s.name == "I" else s
+                 for s in stages)
+
+
 def _downsample(x, y, n_max):
     n = len(x)
     if n <= n_max:
@@ -250,7 +270,8 @@ def fit_curve(curve: Curve, settings: FitSettings | None = None) -> FitResult:
     # --- Stages II/III: t_c, N, p, E_e (docs/inversion.md)
     p23, m23, c23, r23, w23 = _stage23_fit.run(curve=curve, settings=st, stages=stages, xr=xr,
                                                F=F, noise=noise, R_t=R_t, half_angle=alpha,
-                                               fit1=fit1, contact=(method, e_c))
+                                               fit1=fit1, contact=(method, e_c),
+                                               debye_length=lam, sampling_step=seg.step)
     if "gel" not in m23 and params["t_c"].status == "fitted":
         p23.pop("t_c", None)        # no Stage II/III fit ran: the model-based contact's t_c
     params.update(p23)
@@ -260,6 +281,25 @@ def fit_curve(curve: Curve, settings: FitSettings | None = None) -> FitResult:
                    for k, v in c23.items()})
     correlations.update(r23)
     warnings.extend(w23)
+    js = _stage23_fit.joint_sigma_c(m23.get("gel", {}), model=st.model, R_t=R_t,
+                                    half_angle=alpha, sigma_t=st.sigma_t, eps_r=st.eps_r,
+                                    absent_reason=params["sigma_c"].reason)
+    if js is not None:
+        params["sigma_c"] = js
+    if js is not None and js.status == "fitted":
+        # the double layer's end marks the contact: the fit's contact becomes the reference
+        dx, e_c = _joint_contact_shift(m23["gel"])
+        x_c, contact_point, method = x_c + dx, contact_point + dx, "double-layer-joint"
+        stages = _tag_contact(_joint_stage1(_shift_stages(stages, dx, e_c), m23["gel"], noise,
+                                            st.threshold, e_c), method)
+        params["contact_point"] = ParamResult(
+            "contact_point", contact_point, "m", "fitted", e_c,
+            model="Stage II/III fit with the double layer free (its end marks the contact)")
+        curves = {k: CurveData(tuple(map(float, np.asarray(v.x) - dx)), v.y, v.x_unit, v.y_unit, v.label)
+                  for k, v in curves.items()}
+        warnings.append("Stage I was not segmented (its double-layer tail merges with Stage "
+                        "II); the Stage II/III fit with the double layer free resolves it and "
+                        "the contact: sigma_c and the contact point are from that fit")
 
     resolved = method != "force-threshold" and (method != "model" or mc.precise)
     quality = {"noise_rms": noise, "contact_resolved": resolved,

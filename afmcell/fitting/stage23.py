@@ -33,8 +33,8 @@ import numpy as np
 
 from ..errors import ConvergenceError, InputError, ParameterError
 from ..params import PARAMS
-from ..physics import brush
 from . import identify
+from .model_compare import compare_stage2
 from .profile import profile_interval
 from .results import CurveData, ParamResult
 
@@ -152,7 +152,8 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                 corr_threshold: float = 0.95, rel_stderr_max: float = 0.5,
                 max_nfev: int = 400, model_name: str = "gel",
                 model_rel_error: float = 0.0, contact: Mapping | None = None,
-                onset: float | None = None, noise_scale=None) -> Stage23Result:
+                onset: float | None = None, noise_scale=None,
+                double_layer_free: Mapping | None = None) -> Stage23Result:
     """Fit Stages II/III; see the module docstring. ``depth`` [m] from first contact with the
     capsule surface, ``force`` [N] (baseline removed), ``noise`` [N] per point; ``profile``:
     ``True`` (every free parameter) or an iterable of names to profile; ``model_rel_error``:
@@ -168,7 +169,14 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     the valley ``dx = t_c - onset``): the onset is a sharp feature that a start far from it
     does not find. ``noise_scale``: a per-point factor (>= 1) on ``noise``: the separation
     carries the deflection's noise, so where the force rises at a slope ``s`` its noise is
-    ``noise (1 + s/k)`` for a cantilever of stiffness ``k`` (errors in both variables)."""
+    ``noise (1 + s/k)`` for a cantilever of stiffness ``k`` (errors in both variables).
+    ``double_layer_free``: ``{"decay": lambda_D, "max": A_max}``: the double-layer force as a
+    free term, ``A exp(-h/lambda_D)`` at the separation ``h = -(depth + dx)`` before the fitted
+    contact and ``A`` after it (the paper's superposition), with its amplitude ``A`` (the force
+    at contact) fitted in ``[0, A_max]``: for a curve whose Stage I was not segmented because
+    its tail merges with Stage II (a long Debye length and a stiff capsule), where a double
+    layer left out would be read as capsule. Its amplitude and error are in
+    ``models[model_name]["double_layer_joint"]``."""
     d = np.asarray(depth, dtype=float)
     f = np.asarray(force, dtype=float)
     if d.shape != f.shape or d.size < 8:
@@ -192,6 +200,13 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
             if not lo < hi:
                 raise ParameterError("contact range needs lo < hi")
             coords["dx"] = _Coord("dx", lo, hi, "lin")
+    lam_free = None
+    if double_layer_free:
+        lam_free, a_max = float(double_layer_free["decay"]), float(double_layer_free["max"])
+        if not (lam_free > 0 and a_max > 0 and math.isfinite(lam_free * a_max)):
+            raise ParameterError("double_layer_free needs a positive decay and max")
+        coords["A_dl"] = _Coord("A_dl", 0.0, a_max, "lin")
+    model, total = _with_free_double_layer(model, lam_free)
     other = dict(other_params or {})
     dl = np.asarray(double_layer(d), dtype=float) if double_layer else np.zeros_like(d)
     noise_pt = noise if noise_scale is None else noise * np.asarray(noise_scale, dtype=float)
@@ -209,7 +224,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     def resid_q(qvals) -> np.ndarray:
         try:
             with np.errstate(all="ignore"):
-                m = np.asarray(model(physical(qvals), d), dtype=float) + dl
+                m = np.asarray(total(physical(qvals), d), dtype=float) + dl
         except (ParameterError, ConvergenceError):      # outside the table, a failed run
             return np.full(d.size + (sig_c is not None), BAD_RESIDUAL)
         # the forward model's own (measured) relative error, in quadrature with the noise
@@ -231,6 +246,8 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         for n in free:
             if i == 0 and n == "dx":                   # the contact as estimated
                 q[n] = coords[n].q(initial.get("dx", 0.0) if initial else 0.0)
+            elif i == 0 and n == "A_dl":               # no double layer: the data must ask
+                q[n] = coords[n].q(initial.get("A_dl", 0.0) if initial else 0.0)
             elif i == 0 and n == "t_c" and onset is not None and not (initial and n in initial):
                 q[n] = coords[n].q(float(np.clip(onset, coords[n].lo, coords[n].hi)))
             elif i == 0:
@@ -279,8 +296,9 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     logs = [n for n in free if coords[n].scale == "log"]
     # profile likelihoods (in q, reported physically)
     profiles, prof_out = {}, {}
-    to_profile = ([n for n in free if n != "dx"] if profile is True
-                  else [n for n in (profile or ()) if n in free and n != "dx"])
+    nuisance = ("dx", "A_dl")
+    to_profile = ([n for n in free if n not in nuisance] if profile is True
+                  else [n for n in (profile or ()) if n in free and n not in nuisance])
     if to_profile:
         for n in to_profile:
             pi = profile_interval(mini, n, result=res, threshold=scale, max_steps=12,
@@ -309,7 +327,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         for key in list(combos):
             combos[key] += (f", Stage III stiffness k = {k3['value']:.4g} "
                             f"+- {k3['stderr']:.2g} N/m")
-    phys_i = [i for i, n in enumerate(free) if n != "dx"]
+    phys_i = [i for i, n in enumerate(free) if n not in nuisance]
     verdicts = identify.assess([free[i] for i in phys_i], list(t_best[phys_i]),
                                list(se_t[phys_i]), cov_t[np.ix_(phys_i, phys_i)], log=logs,
                                corr_threshold=corr_threshold, rel_stderr_max=rel_stderr_max,
@@ -374,17 +392,25 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                               "unit": "m", "prior": dict(contact),
                               "note": "depth origin shift fitted with the cell (depth + dx)"}
                              if "dx" in free else None),
+           "double_layer_joint": (_joint_dl_entry(best, se_t[free.index("A_dl")], lam_free,
+                                                  coords["A_dl"], noise)
+                                  if "A_dl" in free else None),
            "notes": "stderr and correlations in the fitted coordinates (log10 for "
                     + ", ".join(logs) + "); AIC/BIC in the known-noise form"}
     if snr2 is not None and snr2 < STAGE2_SNR_MIN and "N" in free:
         warnings.append(f"the Stage II force peaks at {snr2:.2g}x the noise: N is poorly "
                         "constrained")
     models = {model_name: gel}
-    mfit = np.asarray(model(best, d), dtype=float) + dl
+    mfit = np.asarray(total(best, d), dtype=float) + dl
     curves = {"stage23_fit": CurveData(tuple(-d), tuple(mfit), label=f"{model_name} fit")}
     if compare:
+        dl_all = double_layer
+        if "A_dl" in free:          # the compared models carry the fitted double layer too
+            def dl_all(dd):
+                z = np.asarray(total(best, dd), dtype=float) - np.asarray(model(best, dd))
+                return z + (np.asarray(double_layer(dd)) if double_layer else 0.0)
         models.update(compare_stage2(d, f, noise, best, gel_model=lambda dd: np.asarray(
-            model(best, dd), dtype=float), double_layer=double_layer, other=other,
+            model(best, dd), dtype=float), double_layer=dl_all, other=other,
             n_gel_stage2=len([n for n in ("t_c", "N") if n in free]), hertz=hertz))
     return Stage23Result(parameters, best, correlations, models, verdicts, curves, tuple(warnings))
 
@@ -396,6 +422,34 @@ def _shifted(model):
         dx = float(p.pop("dx", 0.0))
         return model(p, np.asarray(depth, dtype=float) + dx)
     return shifted
+
+
+def _with_free_double_layer(model, decay):
+    """``(model, total)``: the cell model without the free double layer's amplitude
+    ``A_dl`` (which it does not know) and the cell model plus ``A_dl exp(-h/decay)`` at the
+    separation ``h = max(-(depth + dx), 0)`` (constant ``A_dl`` after the fitted contact)."""
+    if decay is None:
+        return model, model
+
+    def cell(params, depth):
+        return model({k: v for k, v in params.items() if k != "A_dl"}, depth)
+
+    def total(params, depth):
+        z = np.asarray(depth, dtype=float) + float(params.get("dx", 0.0))
+        h = np.clip(-z, 0.0, None)
+        return np.asarray(cell(params, depth), dtype=float) + \
+            float(params["A_dl"]) * np.exp(-h / decay)
+    return cell, total
+
+
+def _joint_dl_entry(best, se, decay, coord, noise) -> dict:
+    """The free double layer's amplitude (the force at the fitted contact) with its error."""
+    a = float(best["A_dl"])
+    return {"force_at_contact": a, "stderr": float(se), "unit": "N", "decay_length": decay,
+            "box": [coord.lo, coord.hi], "at_bound": at_bound(a, coord.lo,
+                                                              coord.hi, "lin"),
+            "noise": noise, "snr": a / noise, "equation": "A exp(-h/lambda_D), h = separation before the "
+                                          "fitted contact; A after it (superposition)"}
 
 
 def _stage3_stiffness(model, physical, qbest, free, d, cov_q):
@@ -423,77 +477,6 @@ def _stage2_snr(model, best, d, noise):
     return float(np.max(np.abs(np.asarray(model(best, d[sel]), dtype=float))) / noise)
 
 
-def compare_stage2(d, f, noise, best, *, gel_model, double_layer=None, other=None,
-                   n_gel_stage2: int = 2, hertz: Callable | None = None,
-                   stage2_end: float | None = None) -> dict:
-    """Brush (Alexander–de Gennes) and Hertz fits on the Stage II points, AIC/BIC vs the gel."""
-    other = dict(other or {})
-    end = stage2_end if stage2_end is not None else best["t_c"]
-    sel = (d > 0) & (d <= end)
-    out = {}
-    n = int(sel.sum())
-    if n < 5:
-        return {"comparison": {"stage": "II", "valid": False,
-                               "notes": f"only {n} Stage II points: no model comparison"}}
-    ds, fs = d[sel], f[sel]
-    dl = np.asarray(double_layer(ds), dtype=float) if double_layer else np.zeros_like(ds)
-    chi_gel = float(np.sum(((fs - gel_model(ds) - dl) / noise) ** 2))
-    table = {"gel": (chi_gel, n_gel_stage2)}
-    R_t = float(other.get("R_t", PARAMS["R_t"].default))
-    T = float(other.get("T", PARAMS["T"].default))
-    # brush: parameters L0 (>= deepest Stage II point) and log10 Gamma
-    pb = lmfit.Parameters()
-    dmax = float(ds.max())
-    pb.add("L0", value=max(1.2 * dmax, best["t_c"]), min=dmax * 1.0001, max=20 * dmax)
-    pb.add("lg_Gamma", value=15.0, min=10.0, max=19.0)
-
-    def rb(p):
-        m = brush.adg_force_indentation(ds, R_t, p["L0"].value, 10 ** p["lg_Gamma"].value, T=T)
-        return (fs - m - dl) / noise
-    fits = []
-    for lg in (13.0, 15.0, 17.0):
-        pb["lg_Gamma"].set(value=lg)
-        fits.append(lmfit.minimize(rb, pb, method="least_squares", max_nfev=400))
-    rbest = min(fits, key=lambda r: r.chisqr)
-    L0 = float(rbest.params["L0"].value)
-    table["brush"] = (float(rbest.chisqr), 2)
-    out["brush"] = {"model": "alexander_de_gennes",
-                    "equation": "F = 50 kT R_t L0 Gamma^1.5 exp(-2 pi (L0 - d)/L0) (Butt 1999)",
-                    "L0": L0, "L0_unit": "m", "Gamma": 10 ** float(rbest.params["lg_Gamma"].value),
-                    "Gamma_unit": "m^-2", "chisqr": float(rbest.chisqr),
-                    "validity": brush.adg_validity_report(L0 - ds, L0),
-                    "valid": bool(brush.adg_validity_report(L0 - ds, L0)["valid"])}
-    if hertz is not None:
-        g = np.asarray(hertz(ds, 1.0), dtype=float)
-        w = 1.0 / noise ** 2
-        E = float(np.sum(w * g * (fs - dl)) / np.sum(w * g * g))
-        if not np.allclose(hertz(ds, 2.0), 2 * g, rtol=1e-9, atol=0):
-            raise ParameterError("the Hertz callable must be linear in the modulus")
-        chi_h = float(np.sum(((fs - dl - E * g) / noise) ** 2))
-        table["hertz"] = (chi_h, 1)
-        out["hertz"] = {"model": "hertz_apparent", "E_app": E, "E_app_unit": "Pa",
-                        "E_app_stderr": float(1.0 / math.sqrt(np.sum(w * g * g))),
-                        "chisqr": chi_h, "valid": True}
-    else:
-        out["hertz"] = {"model": "hertz_apparent", "valid": False,
-                        "notes": "not computed: no Hertz callable given"}
-    aic = {m: c + 2 * k for m, (c, k) in table.items()}
-    bic = {m: c + k * math.log(n) for m, (c, k) in table.items()}
-    pref = min(aic, key=aic.get)
-    out["comparison"] = {"stage": "II", "n_points": n, "depth_range": [float(ds.min()), dmax],
-                         "chisqr": {m: c for m, (c, _) in table.items()},
-                         "n_params": {m: k for m, (_, k) in table.items()},
-                         "aic": aic, "bic": bic, "preferred_aic": pref,
-                         "delta_aic": {m: a - aic[pref] for m, a in aic.items()},
-                         "valid": True,
-                         "notes": f"on the {n} Stage II points; gel counts its Stage II "
-                                  f"parameters ({n_gel_stage2})"}
-    for m in out:
-        if m in table and "aic" not in out[m]:
-            out[m]["aic"], out[m]["bic"] = aic[m], bic[m]
-    return out
-
-
 def at_bound(v: float, lo: float, hi: float, scale: str, tol: float = 1e-3) -> bool:
     """Whether ``v`` lies within ``tol`` of the box ``[lo, hi]``'s ends (as a fraction of the
     box, in log for a ``"log"`` axis): the data push the parameter outside the model's range."""
@@ -516,7 +499,7 @@ def refine_stage23(depth, force, first: Stage23Result, forward: Callable, *, noi
     ``surrogate`` (the fit's model), the difference of the two models at the surrogate's
     optimum (the first full evaluation): the surrogate's own error on this curve.
     """
-    init = {n: v for n, v in first.best.items() if n in NAMES or n == "dx"}
+    init = {n: v for n, v in first.best.items() if n in NAMES or n in ("dx", "A_dl")}
     box = {**DEFAULT_BOX, **(kw.get("box") or {})}
     box.update({n: (lo, hi, box[n][2]) for n, (lo, hi) in (kw.get("priors") or {}).items()})
     fix = dict(kw.get("fix") or {})

@@ -209,6 +209,33 @@ def force(model: str, h, sigma_c, lambda_D, **kw):
     raise ValueError(f"unknown double-layer model {model!r}; known: {', '.join(MODELS)}")
 
 
+def sigma_for_contact_force(model: str, F0: float, lambda_D: float, **kw) -> float:
+    """The capsule charge ``sigma_c`` [C/m^2] whose ``model`` force at contact (``h = 0``) is
+    ``F0`` [N]: the inverse of :func:`force` in ``sigma_c`` (same sign as Table 1's
+    ``sigma_c`` for a repulsive ``F0 > 0`` against a tip of Table 1's sign).
+
+    Eq. (20) and the blunted cone with linear potentials are linear in ``sigma_c``
+    (``sigma_c = sigma_ref F0 / F(sigma_ref)``); the Grahame superposition is monotone and
+    saturates (``tanh``), so it is solved by bisection in ``log |sigma_c|`` and raises
+    ``ValueError`` when ``F0`` exceeds its saturated force."""
+    ref = float(PARAMS["sigma_c"].default)
+    f1 = float(force(model, 0.0, ref, lambda_D, **dict(kw)))
+    f2 = float(force(model, 0.0, 2.0 * ref, lambda_D, **dict(kw)))
+    if not (f1 != 0.0 and math.isfinite(f1)):
+        raise ValueError(f"the {model} force at contact is {f1!r} for sigma_c = {ref:g}")
+    if abs(f2 - 2.0 * f1) <= 1e-9 * abs(f1):
+        return ref * float(F0) / f1
+    from scipy.optimize import brentq
+    if F0 == 0:
+        return 0.0
+    g = lambda u: float(force(model, 0.0, ref * math.exp(u), lambda_D, **dict(kw))) - F0  # noqa
+    lo, hi = -40.0, 10.0
+    if not g(lo) * g(hi) < 0:
+        raise ValueError(f"no sigma_c gives a {model} force of {F0:.4g} N at contact "
+                         "(beyond its saturated force)")
+    return ref * math.exp(brentq(g, lo, hi, xtol=1e-12))
+
+
 # ----------------------------------------------------------------------------- validity
 
 def validity(model: str, *, sigma_c, lambda_D, sigma_t=None, R_t=None, eps_r=None,

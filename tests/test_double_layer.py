@@ -100,3 +100,18 @@ def test_debye_length_sources():
 def test_cacl2_force_below_2pN():
     # theory.md §8: in 100 mM CaCl2 the double-layer force is below 2 pN even at contact
     assert dl.force_eq20(0.0, -2e-4, MEDIA["cacl2"].debye_length) < 2e-12
+
+
+@pytest.mark.parametrize("model", ["eq20", "superposition", "blunted-cone"])
+def test_sigma_for_contact_force_inverts_the_force(model):
+    """sigma_for_contact_force is the inverse of force(model, 0, sigma_c) in sigma_c: round
+    trips at three charges over two decades (linear models by scaling, the Grahame
+    superposition by bisection), and the superposition's saturated force is refused."""
+    for s in (-2e-5, -2e-4, -2e-3):
+        F0 = float(dl.force(model, 0.0, s, 100e-9, half_angle=math.radians(15)))
+        got = dl.sigma_for_contact_force(model, F0, 100e-9, half_angle=math.radians(15))
+        assert got == pytest.approx(s, rel=1e-9)
+    if model == "superposition":
+        F_sat = float(dl.force(model, 0.0, -10.0, 100e-9))
+        with pytest.raises(ValueError, match="saturated"):
+            dl.sigma_for_contact_force(model, 2.0 * F_sat, 100e-9)

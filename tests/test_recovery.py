@@ -104,9 +104,10 @@ def test_recovery_on_fe_made_curves_over_the_box(tmp_path):
     # fitted; N never (Stage II within the noise up to 1e24 m^-3), p in 2 of 50
     assert s["sigma_c"]["n_fitted"] >= 20 and s["sigma_c"]["median_abs_error"] < 0.05
     assert s["t_c"]["n_fitted"] >= 20 and s["t_c"]["median_abs_error"] < 0.05
-    # Stage III on all 50 (the segmentation's short-Stage-III pass): E_e fitted on 48, 7.1 %;
-    # its intervals are conservative (83 %: marginalised over the p-E_e valley of the fit box)
-    assert s["E_e"]["n_fitted"] >= 40 and s["E_e"]["median_abs_error"] < 0.10
+    # Stage III on all 50 (the segmentation's short-Stage-III pass): E_e fitted on 40, 6.7 %,
+    # coverage 75 % (session 6: the 10 others have p at the box's 500 kPa bound, which E_e
+    # compensates, and are flagged; on them E_e had been 3-20 % low with wide intervals)
+    assert s["E_e"]["n_fitted"] >= 35 and s["E_e"]["median_abs_error"] < 0.10
     assert 0.6 <= s["E_e"]["coverage_68"] <= 0.9
     assert s["N"]["n_fitted"] + s["N"]["n_not_determinable"] == 50
     for n in recovery.TARGETS:
@@ -137,7 +138,10 @@ def test_recovery_of_n_where_stage2_stands_above_the_noise(high_n_recovery):
     (docs/inversion.md, session 5, with the Stage I residual baseline carried under the
     contact): N fitted in 17 of 26 (the 9 others flagged: Stage II peaks at 0.6-2.4x the
     noise, or N's error is over 50 %), median error 1.5 %, worst 52 %, coverage 65 %;
-    t_c 1.1 % (22), E_e 6.6 % (23), sigma_c 1.0 % (12: Stage I found on 12 of 13 Milli-Q)."""
+    t_c 1.1 % (22), E_e 6.6 % (23), sigma_c 1.0 % (12: Stage I found on 12 of 13 Milli-Q).
+    Session 6 (the double layer free where Stage I is not segmented; a p/E_e bound-hitter
+    blocks its partner): N 16 fitted, 1.5 %, coverage 69 %; t_c 22, 1.1 %, 73 %; E_e 20,
+    6.1 %, 80 %; sigma_c 13 (milliq_001's from the joint fit); no |z| > 5 left."""
     res = high_n_recovery
     s = res["summary"]["params"]
     assert res["summary"]["n_curves"] == 26 and res["summary"]["n_errors"] == 0
@@ -153,9 +157,10 @@ def test_recovery_of_n_where_stage2_stands_above_the_noise(high_n_recovery):
     assert s["E_e"]["n_fitted"] >= 20 and s["E_e"]["median_abs_error"] < 0.10
     assert 0.6 <= s["E_e"]["coverage_68"] <= 0.9        # conservative, as on the first box
     assert s["sigma_c"]["n_fitted"] >= 10 and s["sigma_c"]["median_abs_error"] < 0.05
-    # at most one t_c reported wrong by more than 5 standard errors (measured: milliq_001,
-    # N 9.7e24 with no Stage I found, t_c +119 % at z = 70 and N -52 %: a wrong valley)
-    assert sum(abs(z) > 5 for z in _z(res, "t_c")) <= 1
+    # no t_c reported wrong by more than 5 standard errors (before session 6 milliq_001, N
+    # 9.7e24 with no Stage I found, gave t_c +119 % at z = 70: its double-layer tail read as
+    # capsule; test_double_layer_tail_merged_with_stage2_is_not_read_as_capsule)
+    assert sum(abs(z) > 5 for z in _z(res, "t_c")) == 0
 
 
 @pytest.mark.slow
@@ -168,3 +173,39 @@ def test_n_intervals_cover_the_truth_as_the_issue_asks(high_n_recovery):
     s = high_n_recovery["summary"]["params"]["N"]
     assert 0.60 <= s["coverage_68"] <= 0.76
     assert np.mean(np.abs(_z(high_n_recovery, "N")) > 5) <= 0.1
+
+
+def test_double_layer_tail_merged_with_stage2_is_not_read_as_capsule(tmp_path):
+    """The high-N box's milliq_001 (N 9.7e24, t_c 227 nm, Eq. 20 231 pN at contact with a
+    100 nm Debye length, noise 19 pN): the double layer's tail and the stiff capsule make one
+    rise, so the segmentation finds no Stage I and takes the contact at the onset of force,
+    133 nm early. Before session 6 the fit read the tail as capsule: t_c 495 +- 4 nm. With the
+    double layer free in the Stage II/III fit (it ran without one), the tail is found: Stage I
+    present, sigma_c within 10 %, the contact within 10 nm, t_c within 3 standard errors and
+    5 %, and N, at the box's bound, flagged."""
+    from afmcell.fitting import synth_fe
+    from afmcell.fitting.pipeline import fit_file
+    from afmcell.fitting.settings import FitSettings
+    from afmcell.fitting.synth import load_truth
+    if not HIGH_N_RUNS.exists():
+        pytest.skip("tests/data/fe_box_runs_highN.npz is not present")
+    synth_fe.generate_fe(tmp_path, n=2, seed=2, box="high-n", from_runs=HIGH_N_RUNS,
+                         conditions=("milliq",))
+    path = tmp_path / "milliq" / "milliq_001.csv"
+    truth = load_truth(path)
+    cm = truth["contact_model"]
+    res = next(fit_file(path, FitSettings(cell_radius=cm["R"])))
+    assert res.quality["contact_method"] == "double-layer-joint"
+    assert res.stage("I").present
+    j = res.models["gel"]["double_layer_joint"]
+    assert j["force_at_contact"] > 5 * j["stderr"]
+    sc = res.parameters["sigma_c"]
+    assert sc.status == "fitted" and "joint" in sc.model
+    assert sc.value == pytest.approx(truth["parameters"]["sigma_c"]["value"], rel=0.10)
+    cp = res.parameters["contact_point"]
+    assert abs(cp.value - truth["contact_tip_position"]["value"]) < 10e-9
+    tc = res.parameters["t_c"]
+    assert tc.status == "fitted"
+    assert abs(tc.value - cm["t_c"]) < min(3 * tc.stderr, 0.05 * cm["t_c"])
+    assert res.parameters["N"].status == "not_determinable"
+    assert "bound" in res.parameters["N"].reason

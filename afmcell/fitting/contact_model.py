@@ -233,7 +233,12 @@ def _profile(prob, q_best, chi_min, step, max_steps=40, target=4.0):
         q = np.asarray(q_best, float)
         for i in range(1, max_steps + 1):
             xc = q_best[0] * prob.S + sign * i * step
-            r = _lsq(prob, q, fixed_xc=xc)
+            try:
+                r = _lsq(prob, q, fixed_xc=xc)
+            except (AfmcellError, ValueError, FloatingPointError):
+                break       # the refit leaves the family's range: this side ends open
+            if not np.all(np.isfinite(r.fun)):
+                break
             dchi = max(float(np.sum(r.fun ** 2)) - chi_min, 0.0)
             pts.append((xc, dchi))
             q = np.concatenate([[xc / prob.S], r.x])
@@ -244,7 +249,9 @@ def _profile(prob, q_best, chi_min, step, max_steps=40, target=4.0):
 
 
 def _crossing(pts, side, level):
-    """Where the profile crosses ``level`` on one side of its minimum (None: never)."""
+    """Where the profile crosses ``level`` on one side of its minimum (None: never),
+    interpolated linearly in ``sqrt(Delta chi^2)``, which is linear in ``x`` (exact) for a
+    quadratic profile."""
     xs = np.array([p[0] for p in pts])
     ys = np.array([p[1] for p in pts])
     i0 = int(np.argmin(ys))
@@ -252,8 +259,8 @@ def _crossing(pts, side, level):
     prev = i0
     for i in rng_:
         if ys[i] >= level:
-            a, b = ys[prev], ys[i]
-            f = (level - a) / (b - a) if b != a else 0.0
+            a, b = math.sqrt(max(ys[prev], 0.0)), math.sqrt(max(ys[i], 0.0))
+            f = (math.sqrt(level) - a) / (b - a) if b != a else 0.0
             return float(xs[prev] + f * (xs[i] - xs[prev]))
         prev = i
     return None
@@ -343,7 +350,15 @@ def fit_model_contact(x, F, noise, *, family, x3: float, k3: float, x_on: float,
         s_xc_cov = s_t = s_k = None
     # profile likelihood in x_c (Delta chi^2 = scale^2 for one sigma)
     lvl = scale ** 2
-    pts = _profile(prob, r.x, chi_min, profile_step, target=4.0 * lvl)
+    # the walk's step follows the covariance's error (a quarter of it, at least profile_step)
+    # over the same reach (40 profile_steps a side): the crossing is interpolated between
+    # steps, within step^2/(8 sigma) of a quadratic profile's (0.2 nm at 28 nm), for a quarter
+    # of the refits where the contact is poorly determined
+    step = profile_step
+    if s_xc_cov is not None and math.isfinite(s_xc_cov):
+        step = min(max(profile_step, 0.25 * float(s_xc_cov)), 10.0 * profile_step)
+    max_steps = max(4, math.ceil(40 * profile_step / step))
+    pts = _profile(prob, r.x, chi_min, step, max_steps=max_steps, target=4.0 * lvl)
     lo, hi = _crossing(pts, -1, lvl), _crossing(pts, 1, lvl)
     base = dict(x_c=x_c, x_c_interval=(lo, hi), x_c_stderr_cov=s_xc_cov, t_c=t_c,
                 t_c_stderr=s_t, k_e=k_e, k_e_stderr=s_k, offset=off, redchi=redchi,
@@ -354,7 +369,7 @@ def fit_model_contact(x, F, noise, *, family, x3: float, k3: float, x_on: float,
         open_side = "deeper" if lo is None else "farther"
         return ModelContact("not_determinable", reason=(
             f"flat likelihood profile of the contact: chi^2 does not rise by {lvl:.3g} on the "
-            f"{open_side} side within {len(pts) * profile_step * 1e9:.3g} nm"), **base)
+            f"{open_side} side within {max_steps * step * 1e9:.3g} nm"), **base)
     err = 0.5 * (hi - lo)
     base["x_c_stderr"] = err
     sens = {}

@@ -196,3 +196,45 @@ def test_graded_axis_reproduces_cubics_and_survives_storage(tmp_path):
     assert r.n == 15 and np.allclose(r.nodes()[::2], u.nodes())
     with pytest.raises(ParameterError):
         S.Axis("u", 0.0, 1.0, 3, "lin", (0.0, 0.7, 0.5))
+
+
+def _smooth(params, depth):
+    a, b = params["a"], params["b"]
+    return np.exp(np.sin(1.3 * a) + 0.4 * a * b) * (1 + depth + 0.3 * np.sin(3 * depth * b))
+
+
+@pytest.mark.parametrize("graded", [False, True])
+def test_cubic_left_axis_ignores_rows_appended_above(graded, tmp_path):
+    """A ``cubic-left`` axis: rows appended above its end leave the table below bit-identical
+    (the centred stencil does not: its last interval takes the new row), it still reproduces
+    cubics exactly, and its rule survives storage."""
+    u = S.Axis("u", 0.0, 1.0, 9)
+    b = S.Axis("b", 0.0, 1.0, 5)
+
+    def a_axis(hi, n, interp):
+        if graded:
+            return S.Axis.graded("a", [-1.0, -0.6, 0.0, 0.3, 1.0, 1.6, 2.5][:n], interp=interp)
+        return S.Axis("a", -1.0, hi, n, interp=interp)
+
+    grids = [(1.0, 5), (2.5, 7)] if graded else [(1.0, 5), (2.0, 7)]
+    pts = [{"a": a, "b": bb} for a, bb in zip(np.linspace(-0.99, 0.999, 17), np.linspace(0, 1, 17))]
+    d = np.linspace(0.02, 1.0, 11)
+    for interp, same in (("cubic-left", True), ("", False)):
+        small, big = (S.build(_smooth, [a_axis(hi, n, interp), b], u, value="lin")
+                      for hi, n in grids)
+        fs = np.array([small.force(p, d) for p in pts])
+        fb = np.array([big.force(p, d) for p in pts])
+        rel = np.max(np.abs(fb / fs - 1))
+        if same:
+            assert rel < 1e-12, rel
+        else:
+            assert rel > 1e-4, rel            # the test can fail: centred stencils move
+    left = S.build(cubic_poly, [a_axis(*grids[1], "cubic-left"), b], u, value="lin")
+    for pt in left.random_coords(8, 2):
+        assert np.allclose(left.force(pt, d), cubic_poly(pt, d), rtol=1e-11, atol=1e-12)
+    st.save(left, tmp_path / "l.npz")
+    back = st.load(tmp_path / "l.npz")
+    assert back.axes[0].interp == "cubic-left" and back.axes[0] == left.axes[0]
+    assert back.axes[0].refined(2).interp == "cubic-left"
+    with pytest.raises(ParameterError, match="interp"):
+        S.Axis("a", 0.0, 1.0, 4, interp="pchip")

@@ -62,17 +62,10 @@ def surrogate():
 def build(forward_name, out, nodes, depth_nodes, method, workers, scheduler, cache_dir,
           max_failed, as_json):
     """Tabulate a forward model over its parameter box and write the table."""
-    import functools
-    from ..errors import ParameterError
     from ..fitting import surrogate as S
     from ..fitting.surrogate_store import get_forward_model, save
     fm = get_forward_model(forward_name).with_nodes(nodes, depth_nodes)
-    forward = fm.forward
-    if cache_dir:
-        if not (isinstance(forward, functools.partial) and "cache" in
-                forward.func.__code__.co_varnames):
-            raise ParameterError(f"--cache: forward model {fm.name!r} has no run cache")
-        forward = functools.partial(forward, cache=str(cache_dir))
+    forward = _cached(fm, cache_dir)
     sur = S.build(forward, fm.axes, fm.u_axis, reduction=fm.reduction,
                   max_failed_fraction=max_failed,
                   chunk_size=1 if fm.name.startswith("fe") else None,   # FE runs: balance
@@ -94,6 +87,19 @@ def build(forward_name, out, nodes, depth_nodes, method, workers, scheduler, cac
                f"({sur.u_axis.n}); sha256 {digest[:12]}")
 
 
+def _cached(fm, cache_dir):
+    """``fm.forward`` with its FE run cache in ``cache_dir`` (None: as it is)."""
+    import functools
+    from ..errors import ParameterError
+    forward = fm.forward
+    if cache_dir:
+        if not (isinstance(forward, functools.partial) and "cache" in
+                forward.func.__code__.co_varnames):
+            raise ParameterError(f"--cache: forward model {fm.name!r} has no run cache")
+        forward = functools.partial(forward, cache=str(cache_dir))
+    return forward
+
+
 @surrogate.command("check")
 @click.argument("table", type=click.Path(exists=True, dir_okay=False))
 @click.option("--n-points", type=click.IntRange(1, 100000), default=50, show_default=True,
@@ -113,9 +119,12 @@ def build(forward_name, out, nodes, depth_nodes, method, workers, scheduler, cac
                    "coordinates, e.g. Nv=3e-5:3e-4 for N 1e24-1e25 m^-3 with v_w 3e-29); "
                    "repeatable")
 @click.option("--strict", is_flag=True, help="exit 1 when a stage exceeds --tolerance")
+@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
+              help="keep each FE run's curve here and reuse it (the held-out runs of a "
+                   "repeated check)")
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON on stdout")
 def check(table, n_points, seed, method, tolerance, workers, scheduler, envelope, ranges,
-          strict, as_json):
+          strict, cache_dir, as_json):
     """Error of TABLE against fresh forward runs at held-out points, per stage."""
     from ..errors import AfmcellError
     box = _parse_ranges(ranges)
@@ -136,8 +145,8 @@ def check(table, n_points, seed, method, tolerance, workers, scheduler, envelope
         sur = CompositeSurrogate(sur, env)
         sur.meta["sha256"] = f"{sur.capsule.meta['sha256']}+{env.meta['sha256']}"
         fm = get_forward_model("fe")
-    rep = check_table(sur, fm.forward, n_points, seed, workers=workers, scheduler=scheduler,
-                      ranges=box or None)
+    rep = check_table(sur, _cached(fm, cache_dir), n_points, seed, workers=workers,
+                      scheduler=scheduler, ranges=box or None)
     ok = rep.passes(tolerance)
     if as_json:
         echo_json({**rep.to_dict(), "table": str(table), "forward": fm.name,

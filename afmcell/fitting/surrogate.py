@@ -15,7 +15,12 @@ for positive forces: interpolating in log-force keeps the relative error uniform
 decades a force curve spans) or ``phi`` (``value="lin"``).
 
 Interpolation: tensor-product Lagrange, ``linear`` (error O(h^2)) or ``cubic`` (4-point,
-O(h^4)), applied to the parameter axes and then along ``u``. Below the first depth node the
+O(h^4)), applied to the parameter axes and then along ``u``. The cubic stencil of an interval
+is its two nodes and one more on each side (clamped at the ends), so a node appended beyond
+an axis's end changes the last interval. An axis with ``interp="cubic-left"`` takes the
+interval's two nodes and the two below it instead: a value between two nodes then depends on
+no node above the interval, and rows appended above an axis's end leave the table below them
+bit-identical (the capsule table's ``N`` axis, whose top rows came last). Below the first depth node the
 curve is continued as a power law (log-log linear) when both ``u`` and the value are log,
 else linearly; beyond the last node it is continued linearly in force (Stage III is nearly
 linear) and :attr:`Surrogate.last_extrapolated` says so. Parameters outside the box raise.
@@ -45,6 +50,9 @@ from ..errors import AfmcellError, ConvergenceError, ParameterError
 FORMAT = "afmcell.surrogate"
 FORMAT_VERSION = 1
 METHODS = {"linear": 1, "cubic": 3}
+#: per-axis stencil rules of a cubic table: "" centred (clamped at the ends), "cubic-left"
+#: the interval's upper node last
+INTERPS = ("", "cubic-left")
 
 
 # --------------------------------------------------------------------------- axes
@@ -53,7 +61,9 @@ METHODS = {"linear": 1, "cubic": 3}
 class Axis:
     """One table axis: ``n`` nodes between ``lo`` and ``hi``, uniform in ``log10`` or ``lin``
     unless ``points`` (the nodes in transformed coordinates, strictly increasing from
-    ``t(lo)`` to ``t(hi)``) grade them, e.g. densely where a curve bends (:meth:`graded`)."""
+    ``t(lo)`` to ``t(hi)``) grade them, e.g. densely where a curve bends (:meth:`graded`).
+    ``interp``: ``""`` (the surrogate's method) or ``"cubic-left"`` (a cubic table's stencil
+    of an interval ends at the interval's upper node; see the module docstring)."""
 
     name: str
     lo: float
@@ -61,8 +71,12 @@ class Axis:
     n: int
     scale: str = "lin"
     points: tuple = ()
+    interp: str = ""
 
     def __post_init__(self):
+        if self.interp not in INTERPS:
+            raise ParameterError(f"axis {self.name}: interp must be one of {sorted(INTERPS)}, "
+                                 f"got {self.interp!r}")
         if self.scale not in ("lin", "log"):
             raise ParameterError(f"axis {self.name}: scale must be 'lin' or 'log', got {self.scale!r}")
         if not (math.isfinite(self.lo) and math.isfinite(self.hi) and self.hi > self.lo):
@@ -80,12 +94,17 @@ class Axis:
                                      "transformed nodes from t(lo) to t(hi)")
 
     @classmethod
-    def graded(cls, name: str, nodes, scale: str = "lin") -> "Axis":
+    def graded(cls, name: str, nodes, scale: str = "lin", interp: str = "") -> "Axis":
         """An axis through the given natural-unit ``nodes`` (sorted, distinct)."""
         nodes = np.unique(np.asarray(nodes, dtype=float))
         t = np.log10(nodes) if scale == "log" else nodes
         return cls(name, float(nodes[0]), float(nodes[-1]), int(nodes.size), scale,
-                   tuple(float(x) for x in t))
+                   tuple(float(x) for x in t), interp)
+
+    def shift(self, order: int) -> int:
+        """Nodes of an ``order`` stencil below the cell holding the point: ``order // 2``
+        centred; ``order - 1`` for ``cubic-left`` (the cell's upper node closes the stencil)."""
+        return order - 1 if (self.interp == "cubic-left" and order == 3) else order // 2
 
     @property
     def uniform(self) -> bool:
@@ -150,20 +169,24 @@ class Axis:
             fr = np.arange(int(factor)) / int(factor)
             pts = np.concatenate([(t[:-1, None] + fr[None, :] * np.diff(t)[:, None]).ravel(),
                                   t[-1:]])
-            return Axis(self.name, self.lo, self.hi, pts.size, self.scale, tuple(map(float, pts)))
-        return Axis(self.name, self.lo, self.hi, (self.n - 1) * int(factor) + 1, self.scale)
+            return Axis(self.name, self.lo, self.hi, pts.size, self.scale, tuple(map(float, pts)),
+                        self.interp)
+        return Axis(self.name, self.lo, self.hi, (self.n - 1) * int(factor) + 1, self.scale,
+                    interp=self.interp)
 
     def to_dict(self) -> dict:
         d = {"name": self.name, "lo": self.lo, "hi": self.hi, "n": int(self.n),
              "scale": self.scale}
         if self.points:
             d["points"] = list(self.points)
+        if self.interp:
+            d["interp"] = self.interp
         return d
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "Axis":
         return cls(str(d["name"]), float(d["lo"]), float(d["hi"]), int(d["n"]), str(d["scale"]),
-                   tuple(float(x) for x in d.get("points", ())))
+                   tuple(float(x) for x in d.get("points", ())), str(d.get("interp", "")))
 
 
 # --------------------------------------------------------------------------- reduction
@@ -212,7 +235,7 @@ def _stencil(t, axis: "Axis", order: int):
     n = axis.n
     if axis.uniform:
         xi = (t - axis.t_lo) / axis.h
-        i0 = np.minimum(np.maximum(np.floor(xi).astype(np.int64) - (order // 2), 0), n - s)
+        i0 = np.minimum(np.maximum(np.floor(xi).astype(np.int64) - axis.shift(order), 0), n - s)
         f = xi - i0
         if order == 1:
             w = np.stack([1.0 - f, f], axis=1)
@@ -222,8 +245,8 @@ def _stencil(t, axis: "Axis", order: int):
                           f * f1 * f2 / 6.0], axis=1)
         return i0[:, None] + np.arange(s)[None, :], w
     nodes = axis.nodes_t()
-    cell = np.searchsorted(nodes, t, side="right") - 1
-    i0 = np.minimum(np.maximum(cell - (order // 2), 0), n - s)
+    cell = np.minimum(np.searchsorted(nodes, t, side="right") - 1, n - 2)
+    i0 = np.minimum(np.maximum(cell - axis.shift(order), 0), n - s)
     idx = i0[:, None] + np.arange(s)[None, :]
     d = t[:, None] - nodes[idx]                                 # (q, s): t - x_m
     if s == 2:
@@ -240,7 +263,7 @@ def _stencil_scalar(t: float, axis: "Axis", order: int):
     n = axis.n
     if axis.uniform:
         xi = (t - axis.t_lo) / axis.h
-        i0 = min(max(math.floor(xi) - (order // 2), 0), n - s)
+        i0 = min(max(math.floor(xi) - axis.shift(order), 0), n - s)
         f = xi - i0
         if order == 1:
             return i0, np.array([1.0 - f, f])
@@ -248,8 +271,8 @@ def _stencil_scalar(t: float, axis: "Axis", order: int):
         return i0, np.array([-f1 * f2 * f3 / 6.0, f * f2 * f3 / 2.0, -f * f1 * f3 / 2.0,
                              f * f1 * f2 / 6.0])
     nodes = axis._nodes_list()
-    cell = bisect.bisect_right(nodes, t) - 1
-    i0 = min(max(cell - (order // 2), 0), n - s)
+    cell = min(bisect.bisect_right(nodes, t) - 1, n - 2)
+    i0 = min(max(cell - axis.shift(order), 0), n - s)
     x = nodes[i0:i0 + s]
     w = []
     for j in range(s):

@@ -41,14 +41,19 @@ def test_capsule_table_is_shipped_with_its_metadata():
     assert m["afmcell_version"] and m["sha256"] and m["created"]
     assert [a.name for a in cap.axes] == ["Nv", "cv", "rt"]
     assert cap.base_params["E_e"] == 1e11 and cap.base_params["p"] == 0.0
-    # the box of issue 6 (N 1e22-1e25 m^-3, not to 1e27: docs/inversion.md), Milli-Q to 1 M,
-    # t_c 50-600 nm with a 20 nm tip
+    # the box of issue 6 (N 1e22-1e27 m^-3), Milli-Q to 1 M, t_c 50-600 nm with a 20 nm tip
     vw = cap.base_params["v_w"]
     lo, hi = (cap.axes[0].lo / vw, cap.axes[0].hi / vw)
-    assert lo == pytest.approx(1e22) and hi == pytest.approx(1e25)
+    assert lo == pytest.approx(1e22) and hi == pytest.approx(1e27)
     assert np.allclose(10 ** np.asarray(cap.axes[0].points) / vw,
-                       [1e22, 1e23, 3.33e23, 1e24, 1e25], rtol=2e-3)
-    assert m["build"]["n_points"] == 5 * 5 * 4
+                       [1e22, 1e23, 3.33e23, 1e24, 1e25, 1e26, 1e27], rtol=2e-3)
+    assert cap.axes[0].interp == "cubic-left"
+    assert m["build"]["n_points"] == 7 * 5 * 4
+    # the table is what `afmcell surrogate build --forward fe-capsule-t1` tabulates
+    from afmcell.fitting.surrogate_store import get_forward_model
+    fm = get_forward_model("fe-capsule-t1")
+    assert fm.axes == cap.axes and fm.u_axis == cap.u_axis
+    assert dict(m["forward_settings"]) == fm.settings
     assert cap.axes[1].hi / vw == pytest.approx(6.02214076e26, rel=5e-3)      # 1 M
     assert 20e-9 / cap.axes[2].hi == pytest.approx(50e-9) and \
         20e-9 / cap.axes[2].lo == pytest.approx(600e-9)
@@ -65,6 +70,60 @@ def test_an_edited_table_is_refused(tmp_path):
     with pytest.raises(InputError, match="hash"):
         load(bad)
     assert json.loads(meta)["forward"] == "fe-capsule-t1"
+
+
+def _with_rows(cap, keep: int, extra=()):
+    """The capsule table with its first ``keep`` N rows and ``extra`` (Nv, ln-offset) rows
+    appended above: the top kept row shifted by the offset (any values would do)."""
+    from afmcell.fitting import surrogate as S
+    a = cap.axes[0]
+    t = list(a.nodes_t()[:keep])
+    rows = [cap.table[:keep]]
+    for nv, off in extra:
+        t.append(math.log10(nv))
+        rows.append(cap.table[keep - 1:keep] + off)
+    ax = S.Axis.graded("Nv", 10 ** np.asarray(t), "log", a.interp)
+    return S.Surrogate((ax, *cap.axes[1:]), cap.u_axis, np.concatenate(rows), cap.reduction,
+                       dict(cap.base_params), cap.value, cap.method, dict(cap.stages), {})
+
+
+def test_rows_above_1e25_leave_the_table_below_unchanged():
+    """The N axis is local upwards (``cubic-left``): with the 1e26/1e27 rows, or any others
+    appended above 1e25, the table between 1e24 and 1e25 (and everywhere below 1e25) is the
+    5-row table's to round-off; the 5-row table's own centred rule gives the same values
+    there (the surface the fit was validated on, session 5)."""
+    cap = load_capsule_table()
+    vw = cap.base_params["v_w"]
+    five = _with_rows(cap, 5)
+    other = _with_rows(cap, 5, [(1e-3, 0.7), (5e-3, 3.0), (3e-2, -1.0)])
+    pts = five.random_coords(40, 3, {"Nv": (1e24 * vw, 1e25 * vw)}) + \
+        five.random_coords(20, 4, {"Nv": (1e22 * vw, 1e25 * vw)}) + \
+        [{"Nv": 1e25 * vw, "cv": 1e-4, "rt": 0.1}]
+    d_v = np.linspace(0.03, 0.99, 25)
+    worst = 0.0
+    for z in pts:
+        p = cap.reduction.expand(z, cap.base_params)
+        d = d_v * cap.reduction.reduce(p)[2]
+        f5 = five.force(p, d)
+        for sur in (cap, other):
+            worst = max(worst, float(np.max(np.abs(sur.force(p, d) / f5 - 1))))
+    assert worst < 1e-12, worst
+    # the 5-row table's centred rule: the same between 1e24 and 1e25 (there its stencil ended
+    # at 1e25 as cubic-left's does); the centred rule on all 7 rows would move it
+    from afmcell.fitting import surrogate as S
+    centred5 = S.Surrogate((S.Axis.from_dict({**five.axes[0].to_dict(), "interp": ""}),
+                            *five.axes[1:]), five.u_axis, five.table, five.reduction,
+                           dict(five.base_params), five.value, five.method, dict(five.stages))
+    centred7 = S.Surrogate((S.Axis.from_dict({**cap.axes[0].to_dict(), "interp": ""}),
+                            *cap.axes[1:]), cap.u_axis, cap.table, cap.reduction,
+                           dict(cap.base_params), cap.value, cap.method, dict(cap.stages))
+    same, moved = 0.0, 0.0
+    for z in pts[:40]:
+        p = cap.reduction.expand(z, cap.base_params)
+        d = d_v * cap.reduction.reduce(p)[2]
+        same = max(same, float(np.max(np.abs(centred5.force(p, d) / cap.force(p, d) - 1))))
+        moved = max(moved, float(np.max(np.abs(centred7.force(p, d) / cap.force(p, d) - 1))))
+    assert same < 1e-12 and moved > 0.01, (same, moved)
 
 
 def test_reduction_round_trip_and_film_depth_scale():
@@ -129,7 +188,7 @@ def test_cell_model_refuses_points_outside_the_table():
     with pytest.raises(ParameterError, match="capsule table"):
         model({"t_c": 700e-9, "N": 1e24, "p": 8e4, "E_e": 1e8, "R": 350e-9}, d)
     with pytest.raises(ParameterError, match="capsule table"):
-        model({"t_c": 200e-9, "N": 1e26, "p": 8e4, "E_e": 1e8, "R": 350e-9}, d)
+        model({"t_c": 200e-9, "N": 1e28, "p": 8e4, "E_e": 1e8, "R": 350e-9}, d)
     with pytest.raises(ParameterError, match="bath"):
         CellModel(c0=1e28, R_t=20e-9, half_angle=HALF)
 

@@ -308,10 +308,12 @@ def _fe_capsule_t1() -> ForwardModel:
     from ..params import defaults
     base = dict(defaults("T", "v_w", "chi", "z0", "C0", "half_angle", "R_t", "R", "t_e", "nu"),
                 E_e=1e11, p=0.0, t_c=152e-9)
-    # N = 1e22, 1e23, 3.3e23, 1e24, 1e25 m^-3 (v_w = 3e-29): the FE of a 1e21 gel in Milli-Q
-    # (swollen ~40x) stops within 10-40 nm on every mesh; a 1e25 run takes about 40 s with the
-    # session-4 Newton driver (5-10 min before it)
-    axes = (Axis.graded("Nv", [3e-7, 3e-6, 1e-5, 3e-5, 3e-4], "log"),
+    # N = 1e22, 1e23, 3.3e23, 1e24, 1e25, 1e26, 1e27 m^-3 (v_w = 3e-29): the FE of a 1e21 gel
+    # in Milli-Q (swollen ~40x) stops within 10-40 nm on every mesh; a 1e25 run takes about
+    # 40 s with the session-4 Newton driver (5-10 min before it), a 1e26-1e27 run 10-40 s.
+    # The 1e26 and 1e27 rows came last (session 6): the N axis is "cubic-left", so that they
+    # leave the table below 1e25 bit-identical to the 5-row table's (docs/surrogate.md)
+    axes = (Axis.graded("Nv", [3e-7, 3e-6, 1e-5, 3e-5, 3e-4, 3e-3, 3e-2], "log", "cubic-left"),
             Axis("cv", 1e-6, 1.8e-2, 5, "log"),
             Axis("rt", 20e-9 / 600e-9, 20e-9 / 50e-9, 4, "log"))
     u = Axis.graded("v", np.concatenate([np.geomspace(0.025, 0.2, 6)[:-1],

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -228,3 +229,23 @@ def test_fe_capsule_family_for_the_model_contact():
     f2 = fam.scaled(2.0).make(t_c=152e-9, k_e=0.08).force(np.array([100e-9]))[0]
     assert 1.6 < f2 / m.force(np.array([100e-9]))[0] < 2.5
     assert fam.describe()["family"] == "capsule-fe"
+
+
+#: 6 full capsule-on-envelope FE runs over the recovery box with N 3e25-3e26 (session 6:
+#: synth_fe.generate_fe(..., box={**BOX, "N": (3e25, 3e26, "log")}, n=3, seed=3, runs_file=...))
+N26_RUNS = Path(__file__).parent / "data" / "fe_box_runs_n26.npz"
+
+
+@pytest.mark.xfail(strict=True, reason="measured shortfall (docs/inversion.md, session 6): "
+                   "at N 5e25-1.9e26 the series composition is 5.7 % (Stage II) and 38 % "
+                   "(Stage III) off the full FE, median of run medians: the compressed capsule "
+                   "carries load as part of the wall, the envelope deflects 2.5-12x less than "
+                   "under the bare tip; the fit's box stays at N <= 1e25")
+def test_composition_within_a_few_percent_at_1e26():
+    from afmcell.fitting.surrogate_bench import bench_cell_model
+    if not N26_RUNS.exists():
+        pytest.skip("tests/data/fe_box_runs_n26.npz is not present")
+    res = bench_cell_model(N26_RUNS, ladder=(("cubic", 400),))
+    assert res["n_runs"] == 6 and not res["skipped"]
+    st = {r["stage"]: r for r in res["rows"]}
+    assert st["II"]["median"] < 0.03 and st["III"]["median"] < 0.05, st

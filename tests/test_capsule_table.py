@@ -231,21 +231,25 @@ def test_fe_capsule_family_for_the_model_contact():
     assert fam.describe()["family"] == "capsule-fe"
 
 
-#: 6 full capsule-on-envelope FE runs over the recovery box with N 3e25-3e26 (session 6:
-#: synth_fe.generate_fe(..., box={**BOX, "N": (3e25, 3e26, "log")}, n=3, seed=3, runs_file=...))
+#: full capsule-on-envelope FE runs over the recovery box at high N (session 6): 6 with N
+#: 3e25-3e26 (synth_fe.generate_fe(..., box={**BOX, "N": (3e25, 3e26, "log")}, n=3, seed=3,
+#: runs_file=...)) and 10 with N 1e25-1e27 (the same with (1e25, 1e27), n=5, seed=4; 1 stalled)
 N26_RUNS = Path(__file__).parent / "data" / "fe_box_runs_n26.npz"
+N25_27_RUNS = Path(__file__).parent / "data" / "fe_box_runs_n25_27.npz"
 
 
 @pytest.mark.xfail(strict=True, reason="measured shortfall (docs/inversion.md, session 6): "
                    "at N 5e25-1.9e26 the series composition is 5.7 % (Stage II) and 38 % "
-                   "(Stage III) off the full FE, median of run medians: the compressed capsule "
-                   "carries load as part of the wall, the envelope deflects 2.5-12x less than "
-                   "under the bare tip; the fit's box stays at N <= 1e25")
-def test_composition_within_a_few_percent_at_1e26():
+                   "(Stage III) off the full FE, at 1.4e25-4.8e26 13.5 % and 13.9 %, median of "
+                   "run medians: the compressed capsule carries load as part of the wall, the "
+                   "envelope deflects 2.5-12x less than under the bare tip; the fit's box stays "
+                   "at N <= 1e25")
+@pytest.mark.parametrize("path,n_runs", [(N26_RUNS, 6), (N25_27_RUNS, 9)])
+def test_composition_within_a_few_percent_at_high_n(path, n_runs):
     from afmcell.fitting.surrogate_bench import bench_cell_model
-    if not N26_RUNS.exists():
-        pytest.skip("tests/data/fe_box_runs_n26.npz is not present")
-    res = bench_cell_model(N26_RUNS, ladder=(("cubic", 400),))
-    assert res["n_runs"] == 6 and not res["skipped"]
+    if not path.exists():
+        pytest.skip(f"{path} is not present")
+    res = bench_cell_model(path, ladder=(("cubic", 400),))
+    assert res["n_runs"] == n_runs and not res["skipped"]
     st = {r["stage"]: r for r in res["rows"]}
     assert st["II"]["median"] < 0.03 and st["III"]["median"] < 0.05, st

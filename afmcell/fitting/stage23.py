@@ -40,8 +40,9 @@ from .results import CurveData, ParamResult
 
 NAMES = ("t_c", "N", "p", "E_e")
 #: default box (issue 6): ``p`` in log from 1 kPa (a log axis cannot hold 0); ``N`` from 1e22
-#: to 1e25 m^-3, the FE capsule table's range (docs/inversion.md: at 1e21 in Milli-Q its FE
-#: runs stop; 1e25-1e27, the rest of the issue's box, is not tabulated).
+#: to 1e25 m^-3 (docs/inversion.md: at 1e21 in Milli-Q the FE runs stop; the capsule table
+#: goes to 1e27, but above 1e25 the capsule-in-series-with-envelope composition is 10-40 %
+#: off the full FE: a stiff capsule carries load as part of the wall).
 DEFAULT_BOX = {"t_c": (50e-9, 600e-9, "lin"), "N": (1e22, 1e25, "log"),
                "p": (1e3, 5e5, "log"), "E_e": (5e6, 5e8, "log")}
 BAD_RESIDUAL = 1e6

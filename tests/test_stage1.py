@@ -143,3 +143,48 @@ def test_joint_contact_stderr_coverage():
         hits_c += abs(r.contact_shift - 3e-9) < r.contact_shift_stderr
     assert 0.60 <= hits_s / n <= 0.76, hits_s / n
     assert 0.60 <= hits_c / n <= 0.76, hits_c / n
+
+
+def _hertz_plateau_curve(rng, shift=3e-9, sigma=10e-12, E=1.3e4, R=20e-9):
+    """Stage I (Eq. 20) and, past the contact, Hertz's sphere ``4/3 E sqrt(R) d^1.5``: the
+    start of a capsule's force under the tip's spherical cap (the FE capsules of the
+    recovery boxes: local exponent 1.3-1.6 over the first 100 nm, 2.5 pN at 10 nm here)."""
+    lam = 100e-9
+    h = np.arange(-120e-9, 900e-9, 1.5e-9)
+    hh = h - shift
+    d = np.clip(-hh, 0, None)
+    F = dl.force_eq20(np.clip(hh, 0, None), -2e-4, lam) + 4 / 3 * E * math.sqrt(R) * d ** 1.5
+    return h, F + rng.normal(0, sigma, h.size)
+
+
+def _pulls(n, seed0=5000):
+    zs, zc = [], []
+    for seed in range(n):
+        h, F = _hertz_plateau_curve(np.random.default_rng(seed0 + seed))
+        r = fit_stage1(h, F, 10e-12, lambda_D=100e-9, contact_free=True, contact_range=20e-9,
+                       baseline="linear")
+        assert r.status == "fitted"
+        zs.append((r.sigma_c + 2e-4) / r.sigma_c_stderr)
+        zc.append((r.contact_shift - 3e-9) / r.contact_shift_stderr)
+    return np.array(zs), np.array(zc)
+
+
+def test_joint_contact_pulls_with_a_hertzian_capsule_start():
+    """Pull distribution (fit - truth) / stderr of sigma_c and the contact over 200 noise
+    draws, the post-contact force a d^1.5 Hertz start (closed form): mean ~0 and std ~1.
+    Measured: sigma_c mean +0.07, std 1.04, coverage 68 %; contact +0.04, 1.05, 66 %."""
+    zs, zc = _pulls(200)
+    for z in (zs, zc):
+        assert abs(np.mean(z)) < 0.25, np.mean(z)          # sd of the mean: 0.07
+        assert 0.85 <= np.std(z) <= 1.15, np.std(z)
+        assert 0.60 <= np.mean(np.abs(z) <= 1) <= 0.76
+
+
+def test_quadratic_post_contact_term_alone_biases_sigma_c(monkeypatch):
+    """The same curves with the post-contact term d^2 only (the model before session 6):
+    the d^1.5 start is read as a higher plateau, |sigma_c| too large by ~3.5 standard
+    errors, coverage near 0 (on the FE-made high-N curves: -1.3 sd, coverage 52 %)."""
+    from afmcell.fitting import stage1
+    monkeypatch.setattr(stage1, "POST_CONTACT_POWERS", (2.0,))
+    zs, _ = _pulls(60)
+    assert np.mean(zs) < -2.0 and np.mean(np.abs(zs) <= 1) < 0.3

@@ -30,6 +30,13 @@ from ..params import PARAMS
 
 SIGMA_SCALE = 1e-4      # C/m^2: the fit variable is sigma_c / SIGMA_SCALE
 NM = 1e-9
+#: powers of the depth ``d`` past the contact in the post-contact term (``contact_free``):
+#: the capsule's force under the tip starts as Hertz's sphere, ``d^1.5`` (the tip's spherical
+#: cap), and stiffens towards ``d^2`` and beyond (the cone, the gel's strain stiffening). The
+#: FE capsules of the recovery boxes have a local exponent 1.3-1.6 over the first 100 nm;
+#: a ``d^2`` term alone read their force as a higher plateau: |sigma_c| 1-4 % high, 3-4
+#: standard errors at N >= 4e24 (docs/inversion.md, "Interval coverage")
+POST_CONTACT_POWERS = (1.5, 2.0)
 
 
 @dataclass(frozen=True)
@@ -87,10 +94,11 @@ def fit_stage1(h, force, noise_rms, *, model: str = "eq20", lambda_D: float | No
     """Fit the double-layer force ``force`` [N] at tip–capsule distance ``h`` [m] (>= 0).
 
     ``contact_free``: ``h`` may then include points after the contact (``h < 0``, the plateau)
-    and the contact is fitted too: ``F = F_dl(max(h - dh, 0)) + c2 max(dh - h, 0)^2`` (+
-    baseline), ``dh`` the shift of the contact (within ``+-contact_range``, default
-    ``lambda_D``); ``sigma_c`` then refers to the fitted contact, its standard error includes
-    the contact's (their correlation is reported) and ``contact_stderr`` is not added.
+    and the contact is fitted too: ``F = F_dl(max(h - dh, 0)) + sum_k c_k max(dh - h, 0)^a_k``
+    (``a_k`` in :data:`POST_CONTACT_POWERS`, 1.5 and 2; + baseline), ``dh`` the shift of the
+    contact (within ``+-contact_range``, default ``lambda_D``); ``sigma_c`` then refers to the
+    fitted contact, its standard error includes the contact's (their correlation is reported)
+    and ``contact_stderr`` is not added.
 
     ``baseline``: ``"none"`` (the force is baseline-corrected), ``"offset"`` or ``"linear"``
     (a residual offset / offset and tilt in ``h`` fitted jointly, so that its uncertainty enters
@@ -139,8 +147,10 @@ def fit_stage1(h, force, noise_rms, *, model: str = "eq20", lambda_D: float | No
     u = (h - h_mid) / h_half
     rng = (contact_range or lam0) / NM
     params.add("dh_nm", value=0.0, vary=bool(contact_free), min=-rng, max=rng)
-    d_scale = max(-float(h.min()), lam0) / NM          # plateau curvature per (d/d_scale)^2
-    params.add("c2", value=0.0, vary=bool(contact_free))
+    d_scale = max(-float(h.min()), lam0) / NM          # post-contact terms per (d/d_scale)^a
+    powers = tuple(POST_CONTACT_POWERS)
+    for k, _ in enumerate(powers):
+        params.add(f"c2_{k}", value=0.0, vary=bool(contact_free))
 
     def residual(p):
         base = (p["c0"].value + p["c1"].value * u) * sig
@@ -149,7 +159,8 @@ def fit_stage1(h, force, noise_rms, *, model: str = "eq20", lambda_D: float | No
                            fixed) + base - F
         if contact_free:
             d = np.clip(-hh, 0, None) / (d_scale * NM)
-            out = out + p["c2"].value * sig * d * d
+            for k, a in enumerate(powers):
+                out = out + p[f"c2_{k}"].value * sig * d ** a
         return out / sig
 
     try:

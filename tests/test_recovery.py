@@ -104,8 +104,15 @@ def test_recovery_on_fe_made_curves_over_the_box(tmp_path):
     # fitted; N never (Stage II within the noise up to 1e24 m^-3), p in 2 of 50
     assert s["sigma_c"]["n_fitted"] >= 20 and s["sigma_c"]["median_abs_error"] < 0.05
     assert s["t_c"]["n_fitted"] >= 20 and s["t_c"]["median_abs_error"] < 0.05
-    # Stage III on all 50 (the segmentation's short-Stage-III pass): E_e fitted on 48, 7.1 %;
-    # its intervals are conservative (83 %: marginalised over the p-E_e valley of the fit box)
+    # 68 % coverage (session 6, post-contact term d^1.5 + d^2 in the Stage I fit): sigma_c
+    # 60 % (15 of 25), t_c 68 % (17 of 25); over 200 curves (4 noise seeds of the same runs)
+    # 62 % and 72 %, pull std 1.04 and 0.92 (docs/inversion.md, "Interval coverage")
+    assert 0.60 <= s["sigma_c"]["coverage_68"] <= 0.76
+    assert 0.60 <= s["t_c"]["coverage_68"] <= 0.76
+    # Stage III on all 50 (the segmentation's short-Stage-III pass): E_e fitted on 50, 7.1 %;
+    # its intervals are conservative (78 %; 79 % over 189 curves): where |r(p, E_e)| > 0.99
+    # the Jacobian's linear marginal over the curved p-E_e valley is too wide (89 %, pull
+    # std 0.54 there); the profile likelihood covers 68 % (docs/inversion.md)
     assert s["E_e"]["n_fitted"] >= 40 and s["E_e"]["median_abs_error"] < 0.10
     assert 0.6 <= s["E_e"]["coverage_68"] <= 0.9
     assert s["N"]["n_fitted"] + s["N"]["n_not_determinable"] == 50
@@ -137,7 +144,9 @@ def test_recovery_of_n_where_stage2_stands_above_the_noise(high_n_recovery):
     (docs/inversion.md, session 5, with the Stage I residual baseline carried under the
     contact): N fitted in 17 of 26 (the 9 others flagged: Stage II peaks at 0.6-2.4x the
     noise, or N's error is over 50 %), median error 1.5 %, worst 52 %, coverage 65 %;
-    t_c 1.1 % (22), E_e 6.6 % (23), sigma_c 1.0 % (12: Stage I found on 12 of 13 Milli-Q)."""
+    t_c 1.1 % (22), E_e 6.6 % (23), sigma_c 1.0 % (12: Stage I found on 12 of 13 Milli-Q).
+    Session 6 (Stage I post-contact term d^1.5 + d^2): sigma_c 0.81 %, coverage 75 %; t_c
+    1.0 %, 64 %; N 1.5 %, 65 %; E_e 6.9 %, 78 %."""
     res = high_n_recovery
     s = res["summary"]["params"]
     assert res["summary"]["n_curves"] == 26 and res["summary"]["n_errors"] == 0
@@ -153,6 +162,9 @@ def test_recovery_of_n_where_stage2_stands_above_the_noise(high_n_recovery):
     assert s["E_e"]["n_fitted"] >= 20 and s["E_e"]["median_abs_error"] < 0.10
     assert 0.6 <= s["E_e"]["coverage_68"] <= 0.9        # conservative, as on the first box
     assert s["sigma_c"]["n_fitted"] >= 10 and s["sigma_c"]["median_abs_error"] < 0.05
+    # session 6: 75 % (9 of 12; 64 % over 64 curves, 5 noise seeds), was 50 %: the Stage I
+    # fit's post-contact term d^2 alone read the capsule's d^1.5 start as a higher plateau
+    assert 0.60 <= s["sigma_c"]["coverage_68"] <= 0.76
     # at most one t_c reported wrong by more than 5 standard errors (measured: milliq_001,
     # N 9.7e24 with no Stage I found, t_c +119 % at z = 70 and N -52 %: a wrong valley)
     assert sum(abs(z) > 5 for z in _z(res, "t_c")) <= 1

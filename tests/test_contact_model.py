@@ -295,3 +295,26 @@ def test_bench_model_contact():
         out[on] = (time.perf_counter() - t0) / len(curves)
     print(f"\nfit_curve on {len(curves)} CaCl2 curves: {out[False] * 1e3:.0f} ms/curve without, "
           f"{out[True] * 1e3:.0f} ms/curve with the model-based contact")
+
+
+def test_profile_side_ends_open_where_a_refit_leaves_the_range():
+    """contact_model._profile: a refit that overflows or leaves the family's range (a high-N
+    box curve: exp of a runaway log t_c) ends that side of the walk open; the other side's
+    crossing is still found, at the closed form's (chi^2 = (x_c / 4 nm)^2 + ...)."""
+    import math as _m
+    from afmcell.fitting.contact_model import _crossing, _profile
+
+    class Prob:
+        S = 10e-9
+
+        def res(self, q):
+            x = q[0] * self.S
+            if x > 6e-9:
+                raise OverflowError("math range error")
+            return np.array([x / 4e-9, q[1] - 1.0, q[2] + 2.0, q[3]])
+    q0 = np.array([0.0, 1.0, -2.0, 0.0])
+    pts = _profile(Prob(), q0, 0.0, 2e-9, max_steps=10, target=4.0)
+    assert max(p[0] for p in pts) <= 6e-9          # the walk stopped at the overflow
+    assert _crossing(pts, 1, 4.0) is None           # that side open (never reached 2 sigma)
+    assert _crossing(pts, -1, 1.0) == pytest.approx(-4e-9, rel=1e-6)
+    assert not _m.isnan(pts[0][1])

@@ -235,7 +235,7 @@ def _profile(prob, q_best, chi_min, step, max_steps=40, target=4.0):
             xc = q_best[0] * prob.S + sign * i * step
             try:
                 r = _lsq(prob, q, fixed_xc=xc)
-            except (AfmcellError, ValueError, FloatingPointError):
+            except (AfmcellError, ValueError, ArithmeticError):
                 break       # the refit leaves the family's range: this side ends open
             if not np.all(np.isfinite(r.fun)):
                 break
@@ -326,7 +326,7 @@ def fit_model_contact(x, F, noise, *, family, x3: float, k3: float, x_on: float,
                                 "model-based contact")
         try:
             prob, r, weights = _fit_window(family, xw, Fw, noise, x3, k3, spring_constant)
-        except (AfmcellError, ValueError, FloatingPointError) as err:
+        except (AfmcellError, ValueError, ArithmeticError) as err:
             return ModelContact("failed", reason=f"model contact fit failed: {err}")
         x_c = prob.unpack(r.x)[0]
         if x_top is None and attempt == 0 and x_c > top - 50e-9 and x.max() > top:
@@ -378,7 +378,7 @@ def fit_model_contact(x, F, noise, *, family, x3: float, k3: float, x_on: float,
             try:
                 p2 = _Problem(family.scaled(fac), xw, Fw, noise, prob.sig)
                 sens[fac] = float(p2.unpack(_lsq(p2, r.x).x)[0] - x_c)
-            except (AfmcellError, ValueError, FloatingPointError):
+            except (AfmcellError, ValueError, ArithmeticError):
                 sens[fac] = None
     base["sensitivity"] = sens
     # the runs test only where the residuals are of the order of the stated noise (a misfit

@@ -23,6 +23,31 @@ def analytic_curves() -> pathlib.Path:
     return out
 
 
+def _fit_first(job):
+    from afmcell.fitting.pipeline import fit_file
+    path, settings = job
+    return next(fit_file(path, settings))
+
+
+def fit_first_curves(jobs):
+    """``[next(fit_file(path, settings)) for path, settings in jobs]``, on up to two forked
+    worker processes (CI has two cores; the batch runner forks the same way): the module
+    fixtures that fit every sample curve take half the wall time. The results are the
+    FitResult objects the workers made (pickled back), in the order of ``jobs``.
+    ``AFMCELL_TEST_JOBS=1`` fits in this process."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    jobs = list(jobs)
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    n = int(os.environ.get("AFMCELL_TEST_JOBS", "0")) or min(2, cpus or 1)
+    n = min(n, len(jobs))
+    if n <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        return [_fit_first(j) for j in jobs]
+    # cacl2 curves cost about 3x a Milli-Q curve: hand them out one at a time
+    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("fork")) as pool:
+        return list(pool.map(_fit_first, jobs, chunksize=1))
+
+
 def _real_curves_dir():
     env = os.environ.get("AFMCELL_REAL_CURVES")
     cands = [pathlib.Path(env)] if env else []

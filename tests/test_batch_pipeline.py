@@ -24,6 +24,8 @@ from conftest import SAMPLE_CURVES
 
 CONDITIONS = ("milliq", "cacl2")
 OUTPUTS = ("results.csv", "failures.csv", "summary.csv", "population_curves.csv")
+#: sample curves per condition in the experiment folder (each is a full fit, ~2 s of CPU)
+N_PER_CONDITION = 4
 
 
 def make_folder(dest, n):
@@ -64,7 +66,7 @@ def add_bad_files(root):
 
 @pytest.fixture(scope="module")
 def experiment(tmp_path_factory):
-    root = make_folder(tmp_path_factory.mktemp("exp") / "exp", 6)
+    root = make_folder(tmp_path_factory.mktemp("exp") / "exp", N_PER_CONDITION)
     add_bad_files(root)
     out = root.parent / "out"
     summary = run_batch(BatchConfig(root, out, jobs=2, progress=False))
@@ -78,7 +80,7 @@ def _rows(path):
 
 def test_complete_outputs_with_exactly_three_failures(experiment):
     root, out, s = experiment
-    assert s.n_results == 12 and s.n_failures == 3
+    assert s.n_results == 2 * N_PER_CONDITION and s.n_failures == 3
     for name in OUTPUTS + ("results.jsonl", "batch.json"):
         assert (out / name).stat().st_size > 0
     fails = {f["file"]: f for f in _rows(out / "failures.csv")}
@@ -120,11 +122,11 @@ def test_summary_against_results(experiment):
     summ = {(r["condition"], r["parameter"]): r for r in _rows(out / "summary.csv")}
     sig = np.array([float(r["sigma_c [C/m^2]"]) for r in rows if r["condition"] == "milliq"])
     row = summ[("milliq", "sigma_c")]
-    assert int(row["n"]) == 6
+    assert int(row["n"]) == N_PER_CONDITION
     assert float(row["mean"]) == pytest.approx(sig.mean(), rel=1e-12)
     assert float(row["median"]) == pytest.approx(np.median(sig), rel=1e-12)
     assert float(row["sd"]) == pytest.approx(sig.std(ddof=1), rel=1e-9)
-    assert int(summ[("cacl2", "sigma_c")]["n_not_determinable"]) == 6
+    assert int(summ[("cacl2", "sigma_c")]["n_not_determinable"]) == N_PER_CONDITION
     # the Milli-Q population curve shows the long-range repulsion before contact (x > 0)
     pop = [r for r in _rows(out / "population_curves.csv") if r["condition"] == "milliq"]
     x = np.array([float(r["separation [m]"]) for r in pop])
@@ -160,7 +162,7 @@ def test_pdf_report_holds_the_summary(experiment, tmp_path):
     med = float(summ[("milliq", "sigma_c")]["median"])
     scale, label = display_unit("C/m^2", med)
     assert f"{fmt_num(med / scale)} {label}" in pages[0]
-    assert "Curves fitted: 12" in pages[0] and "failures: 3" in pages[0]
+    assert f"Curves fitted: {2 * N_PER_CONDITION}" in pages[0] and "failures: 3" in pages[0]
     assert "zz_nocontact.csv" in pages[titles.index("failures")]
     assert "Eq" in pages[-1] or "eq" in pages[-1]          # models with their equations
     # the population curve follows the parameter histograms (6 panels a page: with t_c, N,
@@ -184,29 +186,37 @@ def _cmd(root, out, *extra):
             "-q", *extra]
 
 
-def test_killed_batch_resumed_equals_uninterrupted(tmp_path):
-    root = make_folder(tmp_path / "exp", 8)
+def test_killed_batch_resumed_equals_uninterrupted(experiment):
+    """The experiment's folder (sample curves and the three bad files) through the CLI, killed
+    after a few records and resumed, gives the outputs of the experiment's uninterrupted batch
+    byte for byte (that batch ran in-process with two workers, this one with -j 1)."""
+    root, ref, _ = experiment
+    tmp = root.parent
     env = {**os.environ, "PYTHONPATH": os.getcwd()}
-    run_batch(BatchConfig(root, tmp_path / "ref", jobs=1, progress=False))  # uninterrupted
-    out = tmp_path / "out"
+    n_all = 2 * N_PER_CONDITION + 3
+    out = tmp / "killed"
     proc = subprocess.Popen(_cmd(root, out), env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
-    store = out / "results.jsonl"
+    stores = (out / "results.jsonl", out / "failures.jsonl")
+
+    def n_lines():
+        return sum(p.read_bytes().count(b"\n") for p in stores if p.exists())
     t0 = time.time()
     while time.time() - t0 < 60 and proc.poll() is None:
-        if store.exists() and store.read_bytes().count(b"\n") >= 3:
+        if n_lines() >= 3:
             break
         time.sleep(0.005)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    n_done = store.read_bytes().count(b"\n")
-    assert 3 <= n_done < 16, f"kill came too late ({n_done} of 16 curves done)"
+    n_done = n_lines()
+    assert 3 <= n_done < n_all, f"kill came too late ({n_done} of {n_all} curves done)"
+    assert not (out / "results.csv").exists()
     res = subprocess.run(_cmd(root, out, "--json"), env=env, capture_output=True, text=True,
                          timeout=120)
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
-    assert doc["n_skipped"] == n_done and doc["n_run"] == 16 - n_done
+    assert doc["n_skipped"] == n_done and doc["n_run"] == n_all - n_done
     for name in OUTPUTS:
-        assert (out / name).read_bytes() == (tmp_path / "ref" / name).read_bytes(), name
+        assert (out / name).read_bytes() == (ref / name).read_bytes(), name
     keys = [(r["file"], r["index"]) for r in _rows(out / "results.csv")]
-    assert len(keys) == len(set(keys)) == 16
+    assert len(keys) == len(set(keys)) == 2 * N_PER_CONDITION

@@ -11,12 +11,11 @@ import json
 import numpy as np
 import pytest
 
-from afmcell.fitting.pipeline import fit_file
 from afmcell.fitting.settings import FitSettings
 from afmcell.fitting.synth import load_truth
 from afmcell.io.readers import find_curve_files
 
-from conftest import SAMPLE_CURVES, analytic_curves
+from conftest import SAMPLE_CURVES, analytic_curves, fit_first_curves
 
 WINKLER = FitSettings(model_contact_family="capsule-winkler")
 
@@ -29,9 +28,12 @@ def _files(cond):
 
 @pytest.fixture(scope="module")
 def fitted():
-    out = {}
-    for cond in ("milliq", "cacl2"):
-        out[cond] = [(p, load_truth(p), next(fit_file(p, WINKLER))) for p in _files(cond)]
+    """Every analytic curve fitted once (fit_file, capsule-winkler contact), on two cores."""
+    cases = [(cond, p) for cond in ("milliq", "cacl2") for p in _files(cond)]
+    results = fit_first_curves((p, WINKLER) for _, p in cases)
+    out = {"milliq": [], "cacl2": []}
+    for (cond, p), r in zip(cases, results):
+        out[cond].append((p, load_truth(p), r))
     return out
 
 

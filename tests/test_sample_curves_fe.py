@@ -12,12 +12,11 @@ import json
 import numpy as np
 import pytest
 
-from afmcell.fitting.pipeline import fit_file
 from afmcell.fitting.settings import FitSettings
 from afmcell.fitting.synth import load_truth
 from afmcell.fitting import synth_fe
 
-from conftest import SAMPLE_CURVES
+from conftest import SAMPLE_CURVES, fit_first_curves
 
 RUNS = SAMPLE_CURVES / "fe_runs.npz"
 
@@ -85,13 +84,13 @@ def test_one_stored_run_is_what_the_fe_computes(driver):
 
 @pytest.fixture(scope="module")
 def fitted():
-    out = {}
-    for cond in ("milliq", "cacl2"):
-        out[cond] = []
-        for p in _files(cond):
-            t = load_truth(p)
-            st = FitSettings(cell_radius=t["contact_model"]["R"])
-            out[cond].append((p, t, next(fit_file(p, st))))
+    """Every bundled curve fitted once (fit_file, the cell radius given), on two cores."""
+    cases = [(cond, p, load_truth(p)) for cond in ("milliq", "cacl2") for p in _files(cond)]
+    results = fit_first_curves((p, FitSettings(cell_radius=t["contact_model"]["R"]))
+                               for _, p, t in cases)
+    out = {"milliq": [], "cacl2": []}
+    for (cond, p, t), r in zip(cases, results):
+        out[cond].append((p, t, r))
     return out
 
 

@@ -69,6 +69,27 @@ def real_curves():
     return REAL_CURVES
 
 
+@functools.lru_cache(maxsize=None)
+def _fit_real_file(path: pathlib.Path):
+    from afmcell.errors import AfmcellError
+    from afmcell.fitting.pipeline import fit_file
+    results = []
+    try:
+        for r in fit_file(path):
+            results.append(r)
+    except AfmcellError as err:
+        return tuple(results), err
+    return tuple(results), None
+
+
+@pytest.fixture
+def real_fits(real_curves):
+    """``real_fits(name) -> (results, error)``: ``fit_file(real_curves / name)`` with the
+    default settings, run once per session (the tests that fit every real file share it):
+    the FitResults it yielded, and the afmcell error that ended it (or None)."""
+    return lambda name: _fit_real_file(real_curves / name)
+
+
 @pytest.fixture
 def fake_fe_scenes(monkeypatch):
     """Install a stand-in ``afmcell.fe.scenes`` for this test: ``fake_fe_scenes(simulate)``

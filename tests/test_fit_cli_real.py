@@ -9,18 +9,21 @@ NEEDS = {"fmt-ntmdt-txt": {"spring_constant": 0.055, "sensitivity": "61nm/nA"},
          "fmt-afm-workshop": {"spring_constant": 0.05}}
 
 
-def test_every_real_curve_fits_or_is_refused_clearly(real_curves):
+def test_every_real_curve_fits_or_is_refused_clearly(real_curves, real_fits):
     files = find_curve_files(real_curves)
     assert len(files) >= 7
     fitted = 0
     for p in files:
         with pytest.raises(MetadataError) if any(p.name.startswith(k) for k in NEEDS) \
                 else _nothing():
-            for r in fit_file(p):
+            results, err = real_fits(p.name)      # fit_file(p), once per session
+            for r in results:
                 fitted += 1
                 assert {s.name for s in r.stages} == {"I", "II", "III"}
                 assert r.parameters["sigma_c"].status in ("fitted", "not_determinable")
                 assert r.to_json()
+            if err is not None:
+                raise err
         for key, ov in NEEDS.items():
             if p.name.startswith(key):
                 try:

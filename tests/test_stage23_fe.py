@@ -340,14 +340,16 @@ def test_no_stage3_leaves_p_and_E_e_undetermined(model):
     assert models["gel"]["held_at_table1"] == {"p": 80e3, "E_e": 115e6}
 
 
-def test_real_curves_never_give_a_determined_p_or_E_e(real_curves):
+def test_real_curves_never_give_a_determined_p_or_E_e(real_curves, real_fits):
     from afmcell.errors import MetadataError, NoContactError
     from afmcell.fitting.pipeline import fit_file
     n = 0
     for path in sorted(Path(real_curves).glob("fmt-*")):
         try:
             try:
-                results = list(fit_file(path, FitSettings()))
+                results, err = real_fits(path.name)    # fit_file(path, FitSettings()), shared
+                if err is not None:
+                    raise err
             except MetadataError:
                 # files without a spring constant / sensitivity: assumed 0.05 N/m, 50 nm/V
                 results = list(fit_file(path, FitSettings(), spring_constant=0.05,

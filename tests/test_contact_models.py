@@ -159,6 +159,21 @@ def test_general_nu_bonded_series_reduces_to_published_at_half():
 
 
 @pytest.mark.parametrize("nu", [0.3, 0.49])
+def test_layer_kernel_pair_is_the_direct_quadrature(nu):
+    """The Nystrom matrix K(s - t) + K(s + t) from the product form 2 cos(ys) cos(yt) equals
+    the direct cosine quadrature of each argument (the form it replaced) to rounding."""
+    for a in (0.05, 0.7, 2.5):
+        t = 0.5 * a * (np.polynomial.legendre.leggauss(24)[0] + 1.0)
+        s = np.append(t[::3], a)
+        for rows in (t, s):
+            direct = (C._layer_kernel(np.subtract.outer(rows, t), nu)
+                      + C._layer_kernel(np.add.outer(rows, t), nu))
+            pair = C._layer_kernel_pair(rows, t, nu)
+            assert pair.shape == direct.shape == (rows.size, t.size)
+            assert np.max(np.abs(pair - direct)) < 1e-13 * np.max(np.abs(direct))
+
+
+@pytest.mark.parametrize("nu", [0.3, 0.49])
 def test_exact_bonded_layer_against_series(nu):
     """The Fredholm (exact small-strain) solution: slope at x -> 0 matches the series' first
     coefficient -2 alpha0/pi within 2 % (alpha0 is a fit in the paper); at x = 0.25 the

@@ -369,12 +369,22 @@ def _layer_kernel(u, nu, n=1600, ymax=40.0):
     return np.cos(np.multiply.outer(u, y)) @ wk
 
 
+def _layer_kernel_pair(s, t, nu, n=1600, ymax=40.0):
+    """``K(s_i - t_j) + K(s_i + t_j)`` for all i, j: the same quadrature as
+    :func:`_layer_kernel`, summed through ``cos(y (s - t)) + cos(y (s + t)) = 2 cos(y s)
+    cos(y t)``: ``len(s) + len(t)`` rows of cosines and one matrix product instead of
+    ``2 len(s) len(t)`` rows (equal to rounding; tests/test_contact_models.py)."""
+    y, wk = _layer_kernel_nodes(float(nu), n, ymax)
+    cs = np.cos(np.multiply.outer(s, y))
+    ct = cs if t is s else np.cos(np.multiply.outer(t, y))
+    return 2.0 * (cs * wk) @ ct.T
+
+
 def _layer_solve(a, nu, m):
     """Nystrom solution of the Fredholm equation for contact radius ``a`` (units of h, R = h)."""
     t, w = np.polynomial.legendre.leggauss(m)
     t, w = 0.5 * a * (t + 1.0), 0.5 * a * w
-    ker = lambda s: (_layer_kernel(np.subtract.outer(s, t), nu)  # noqa: E731
-                     + _layer_kernel(np.add.outer(s, t), nu)) * w / math.pi
+    ker = lambda s: _layer_kernel_pair(s, t, nu) * w / math.pi  # noqa: E731
     A = np.eye(m) - ker(t)
     g = np.stack([np.full(m, 2.0 / math.pi), 2.0 * t * t / math.pi], axis=1)
     phi = np.linalg.solve(A, g)

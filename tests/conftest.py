@@ -23,6 +23,31 @@ def analytic_curves() -> pathlib.Path:
     return out
 
 
+def _fit_first(job):
+    from afmcell.fitting.pipeline import fit_file
+    path, settings = job
+    return next(fit_file(path, settings))
+
+
+def fit_first_curves(jobs):
+    """``[next(fit_file(path, settings)) for path, settings in jobs]``, on up to two forked
+    worker processes (CI has two cores; the batch runner forks the same way): the module
+    fixtures that fit every sample curve take half the wall time. The results are the
+    FitResult objects the workers made (pickled back), in the order of ``jobs``.
+    ``AFMCELL_TEST_JOBS=1`` fits in this process."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    jobs = list(jobs)
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    n = int(os.environ.get("AFMCELL_TEST_JOBS", "0")) or min(2, cpus or 1)
+    n = min(n, len(jobs))
+    if n <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        return [_fit_first(j) for j in jobs]
+    # cacl2 curves cost about 3x a Milli-Q curve: hand them out one at a time
+    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("fork")) as pool:
+        return list(pool.map(_fit_first, jobs, chunksize=1))
+
+
 def _real_curves_dir():
     env = os.environ.get("AFMCELL_REAL_CURVES")
     cands = [pathlib.Path(env)] if env else []
@@ -42,6 +67,27 @@ def real_curves():
     if REAL_CURVES is None:
         pytest.skip("../shared/real_curves/ is not present")
     return REAL_CURVES
+
+
+@functools.lru_cache(maxsize=None)
+def _fit_real_file(path: pathlib.Path):
+    from afmcell.errors import AfmcellError
+    from afmcell.fitting.pipeline import fit_file
+    results = []
+    try:
+        for r in fit_file(path):
+            results.append(r)
+    except AfmcellError as err:
+        return tuple(results), err
+    return tuple(results), None
+
+
+@pytest.fixture
+def real_fits(real_curves):
+    """``real_fits(name) -> (results, error)``: ``fit_file(real_curves / name)`` with the
+    default settings, run once per session (the tests that fit every real file share it):
+    the FitResults it yielded, and the afmcell error that ended it (or None)."""
+    return lambda name: _fit_real_file(real_curves / name)
 
 
 @pytest.fixture

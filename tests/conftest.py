@@ -34,12 +34,15 @@ def fit_first_curves(jobs):
     worker processes (CI has two cores; the batch runner forks the same way): the module
     fixtures that fit every sample curve take half the wall time. The results are the
     FitResult objects the workers made (pickled back), in the order of ``jobs``.
-    ``AFMCELL_TEST_JOBS=1`` fits in this process."""
+    ``AFMCELL_TEST_JOBS=1`` fits in this process, as does a pytest-xdist worker (the suite's
+    two workers already hold the two cores)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
     jobs = list(jobs)
     cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     n = int(os.environ.get("AFMCELL_TEST_JOBS", "0")) or min(2, cpus or 1)
+    if os.environ.get("PYTEST_XDIST_WORKER") and "AFMCELL_TEST_JOBS" not in os.environ:
+        n = 1
     n = min(n, len(jobs))
     if n <= 1 or "fork" not in multiprocessing.get_all_start_methods():
         return [_fit_first(j) for j in jobs]

@@ -295,8 +295,8 @@ def fit_curve(curve: Curve, settings: FitSettings | None = None) -> FitResult:
         params["contact_point"] = ParamResult(
             "contact_point", contact_point, "m", "fitted", e_c,
             model="Stage II/III fit with the double layer free (its end marks the contact)")
-        curves = {k: CurveData(tuple(map(float, np.asarray(v.x) - dx)), v.y, v.x_unit, v.y_unit, v.label)
-                  for k, v in curves.items()}
+        curves = {k: CurveData(tuple(map(float, np.asarray(v.x) - dx)), v.y, v.x_unit,
+                               v.y_unit, v.label) for k, v in curves.items()}
         warnings.append("Stage I was not segmented (its double-layer tail merges with Stage "
                         "II); the Stage II/III fit with the double layer free resolves it and "
                         "the contact: sigma_c and the contact point are from that fit")

@@ -447,10 +447,10 @@ def _joint_dl_entry(best, se, decay, coord, noise) -> dict:
     """The free double layer's amplitude (the force at the fitted contact) with its error."""
     a = float(best["A_dl"])
     return {"force_at_contact": a, "stderr": float(se), "unit": "N", "decay_length": decay,
-            "box": [coord.lo, coord.hi], "at_bound": at_bound(a, coord.lo,
-                                                              coord.hi, "lin"),
-            "noise": noise, "snr": a / noise, "equation": "A exp(-h/lambda_D), h = separation before the "
-                                          "fitted contact; A after it (superposition)"}
+            "box": [coord.lo, coord.hi], "at_bound": at_bound(a, coord.lo, coord.hi, "lin"),
+            "noise": noise, "snr": a / noise,
+            "equation": "A exp(-h/lambda_D), h = separation before the fitted contact; A after "
+                        "it (superposition)"}
 
 
 def _stage3_stiffness(model, physical, qbest, free, d, cov_q):

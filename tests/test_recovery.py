@@ -221,3 +221,25 @@ def test_double_layer_tail_merged_with_stage2_is_not_read_as_capsule(tmp_path):
     assert abs(tc.value - cm["t_c"]) < min(3 * tc.stderr, 0.05 * cm["t_c"])
     assert res.parameters["N"].status == "not_determinable"
     assert "bound" in res.parameters["N"].reason
+
+
+def test_noise_seed_rewrites_the_same_fe_cells_with_new_noise(tmp_path):
+    """synth_fe.generate_fe(noise_seed=): the cells (and so the stored FE runs) from ``seed``,
+    the noise, tilt, instrument and sigma_c from ``noise_seed`` (the interval-coverage study of
+    docs/inversion.md on 330 curves from 76 stored runs); ``noise_seed = seed`` writes the
+    same files; the truth records both seeds."""
+    from afmcell.fitting import synth_fe
+    from afmcell.fitting.synth import load_truth
+    if not HIGH_N_RUNS.exists():
+        pytest.skip("tests/data/fe_box_runs_highN.npz is not present")
+    kw = dict(n=2, seed=2, box="high-n", from_runs=HIGH_N_RUNS, conditions=("milliq",))
+    a = synth_fe.generate_fe(tmp_path / "a", **kw)
+    b = synth_fe.generate_fe(tmp_path / "b", noise_seed=2, **kw)
+    c = synth_fe.generate_fe(tmp_path / "c", noise_seed=7, **kw)
+    assert [p.read_bytes() for p in a] == [p.read_bytes() for p in b]
+    for pa, pc in zip(a, c):
+        ta, tc = load_truth(pa), load_truth(pc)
+        assert ta["contact_model"] == tc["contact_model"]          # the same FE cell and run
+        assert tc["cell_seed"] == 2 and tc["noise_seed"] == 7 and "noise_seed" not in ta
+        na, nc = (t["parameters"]["noise_rms"]["value"] for t in (ta, tc))
+        assert na != nc and pa.read_bytes() != pc.read_bytes()

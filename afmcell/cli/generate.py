@@ -33,8 +33,12 @@ import click
                    "OUT_DIR/fe_runs.npz of an earlier run) instead of running the FE")
 @click.option("--solver", type=click.Choice(["auto", "scipy", "pardiso"]), default="auto",
               show_default=True, help="sparse solver of the FE runs")
+@click.option("--noise-seed", type=int, default=None,
+              help="with --forward fe: noise, tilt, instrument and sigma_c from this seed, the "
+                   "cells (and their FE runs, e.g. --from-runs) from --seed: a new noisy copy "
+                   "of the same cells")
 def generate(out_dir, n, seed, conditions, points, forward, mesh, workers, box, box_name,
-             from_runs, solver):
+             from_runs, solver, noise_seed):
     """Write OUT_DIR/<condition>/<condition>_NNN.csv and .truth.json (synthetic, seeded).
 
     Stage I: Eq. (20); Stages II/III: an analytic stand-in (Winkler gel capsule in series with
@@ -51,9 +55,10 @@ def generate(out_dir, n, seed, conditions, points, forward, mesh, workers, box, 
         Path(out_dir).mkdir(parents=True, exist_ok=True)
         runs_file = None if from_runs else Path(out_dir) / "fe_runs.npz"
         paths = generate_fe(out_dir, mesh=mesh, workers=workers, box=box, runs_file=runs_file,
-                            from_runs=from_runs, solver=solver, **kw)
-    elif box or from_runs:
-        raise click.UsageError("--box, --box-name and --from-runs need --forward fe")
+                            from_runs=from_runs, solver=solver, noise_seed=noise_seed, **kw)
+    elif box or from_runs or noise_seed is not None:
+        raise click.UsageError("--box, --box-name, --from-runs and --noise-seed need "
+                               "--forward fe")
     else:
         from ..fitting.synth import generate as gen
         paths = gen(out_dir, **kw)

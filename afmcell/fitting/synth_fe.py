@@ -235,7 +235,8 @@ def load_runs(path) -> dict:
 
 def generate_fe(out_dir, *, n: int = 20, seed: int = 0, conditions=("milliq", "cacl2"),
                 mesh="coarse", solver: str = "scipy", workers: int = 1, progress=None,
-                box=False, runs_file=None, from_runs=None, **kw) -> list[Path]:
+                box=False, runs_file=None, from_runs=None, noise_seed: int | None = None,
+                **kw) -> list[Path]:
     """Like :func:`afmcell.fitting.synth.generate`, Stages II/III from the FE model.
 
     ``box``: each cell drawn from :data:`BOX` (``True``), a box named in :data:`BOXES`
@@ -244,7 +245,11 @@ def generate_fe(out_dir, *, n: int = 20, seed: int = 0, conditions=("milliq", "c
     cell: the FE-made curves of the parameter-recovery study (docs/inversion.md).
     ``runs_file``: the FE runs are saved there (:func:`save_runs`) before any curve is
     written; ``from_runs``: such a file, used instead of running the FE (the cells drawn must
-    match the stored ones: same seed, conditions and mode)."""
+    match the stored ones: same seed, conditions and mode). ``noise_seed``: the draws of each
+    curve other than its cell (noise, tilt, offset, instrument, file kind, ``sigma_c``) from
+    this seed instead of ``seed``, which still draws the cells and so their FE runs: a new noisy
+    copy of the same FE-made cells (interval-coverage studies on stored runs); the truth
+    records both seeds. ``noise_seed = seed`` writes the same files as ``None``."""
     R_t, half_angle = 20e-9, math.radians(15.0)
     if box:
         box = _box(box)
@@ -275,8 +280,9 @@ def generate_fe(out_dir, *, n: int = 20, seed: int = 0, conditions=("milliq", "c
         cell = _draw(cond, rng, box)              # the same draws, in the same order
         cname = next(k for k, v in synth.CONDITIONS.items() if v is cond)
         cell0, run = by_key[(cname, factory.index)]
-        assert cell == cell0
-        return FECurveContact(run, cell, cond["medium"])
+        if noise_seed is None or noise_seed == seed:
+            assert cell == cell0
+        return FECurveContact(run, cell0, cond["medium"])
 
     out = []
     for cname in conditions:
@@ -288,8 +294,11 @@ def generate_fe(out_dir, *, n: int = 20, seed: int = 0, conditions=("milliq", "c
                     progress(f"{cname}_{i:03d}: FE run failed: {failed[(cname, i)]}")
                 continue
             factory.index = i
-            curve, truth, _ = synth.synth_curve(cname, i, seed=seed, contact_factory=factory,
+            s_curve = seed if noise_seed is None else int(noise_seed)
+            curve, truth, _ = synth.synth_curve(cname, i, seed=s_curve, contact_factory=factory,
                                                 **kw)
+            if s_curve != seed:         # the cells (and their FE runs) are from ``seed``
+                truth["cell_seed"], truth["noise_seed"] = seed, s_curve
             p = synth.write_synth(curve, truth, folder / f"{cname}_{i:03d}.csv")
             out.append(p)
             if progress:

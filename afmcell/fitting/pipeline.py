@@ -103,14 +103,6 @@ def _refine_stage1_start(stages, fit1, noise, threshold):
     return tuple(out)
 
 
-def _joint_contact_shift(gel) -> tuple[float, float]:
-    """The contact found by the Stage II/III fit with the double layer free, as a shift of the
-    current reference, and its standard error (the fit's ``dx``: its model depth is the
-    measured depth + dx, so its contact lies dx farther out)."""
-    cs = gel["contact_shift"]
-    return float(cs["value"]), float(cs["stderr"])
-
-
 def _joint_stage1(stages, gel, noise, threshold, e_c):
     """Stage I from the joint fit's double layer: from where its force falls to
     ``threshold * noise`` (``h = lambda ln(A / (threshold noise))``) to the contact."""
@@ -287,8 +279,10 @@ def fit_curve(curve: Curve, settings: FitSettings | None = None) -> FitResult:
     if js is not None:
         params["sigma_c"] = js
     if js is not None and js.status == "fitted":
-        # the double layer's end marks the contact: the fit's contact becomes the reference
-        dx, e_c = _joint_contact_shift(m23["gel"])
+        # the double layer's end marks the contact: the fit's contact (its model depth is the
+        # measured depth + dx, so it lies dx farther out) becomes the reference
+        cs = m23["gel"]["contact_shift"]
+        dx, e_c = float(cs["value"]), float(cs["stderr"])
         x_c, contact_point, method = x_c + dx, contact_point + dx, "double-layer-joint"
         stages = _tag_contact(_joint_stage1(_shift_stages(stages, dx, e_c), m23["gel"], noise,
                                             st.threshold, e_c), method)

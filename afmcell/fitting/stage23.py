@@ -207,7 +207,11 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         if not (lam_free > 0 and a_max > 0 and math.isfinite(lam_free * a_max)):
             raise ParameterError("double_layer_free needs a positive decay and max")
         coords["A_dl"] = _Coord("A_dl", 0.0, a_max, "lin")
-    model, total = _with_free_double_layer(model, lam_free)
+    model, dl_free = _with_free_double_layer(model, lam_free)
+
+    def total(params, depth):                  # the cell model plus the free double layer
+        out = np.asarray(model(params, depth), dtype=float)
+        return out + dl_free(params, depth) if dl_free else out
     other = dict(other_params or {})
     dl = np.asarray(double_layer(d), dtype=float) if double_layer else np.zeros_like(d)
     noise_pt = noise if noise_scale is None else noise * np.asarray(noise_scale, dtype=float)
@@ -245,10 +249,8 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         params = lmfit.Parameters()
         q = {}
         for n in free:
-            if i == 0 and n == "dx":                   # the contact as estimated
-                q[n] = coords[n].q(initial.get("dx", 0.0) if initial else 0.0)
-            elif i == 0 and n == "A_dl":               # no double layer: the data must ask
-                q[n] = coords[n].q(initial.get("A_dl", 0.0) if initial else 0.0)
+            if i == 0 and n in ("dx", "A_dl"):         # the contact as estimated, and no
+                q[n] = coords[n].q(initial.get(n, 0.0) if initial else 0.0)   # double layer
             elif i == 0 and n == "t_c" and onset is not None and not (initial and n in initial):
                 q[n] = coords[n].q(float(np.clip(onset, coords[n].lo, coords[n].hi)))
             elif i == 0:
@@ -406,10 +408,10 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     curves = {"stage23_fit": CurveData(tuple(-d), tuple(mfit), label=f"{model_name} fit")}
     if compare:
         dl_all = double_layer
-        if "A_dl" in free:          # the compared models carry the fitted double layer too
+        if dl_free:                 # the compared models carry the fitted double layer too
             def dl_all(dd):
-                z = np.asarray(total(best, dd), dtype=float) - np.asarray(model(best, dd))
-                return z + (np.asarray(double_layer(dd)) if double_layer else 0.0)
+                return dl_free(best, dd) + (np.asarray(double_layer(dd)) if double_layer
+                                            else 0.0)
         models.update(compare_stage2(d, f, noise, best, gel_model=lambda dd: np.asarray(
             model(best, dd), dtype=float), double_layer=dl_all, other=other,
             n_gel_stage2=len([n for n in ("t_c", "N") if n in free]), hertz=hertz))
@@ -426,21 +428,20 @@ def _shifted(model):
 
 
 def _with_free_double_layer(model, decay):
-    """``(model, total)``: the cell model without the free double layer's amplitude
-    ``A_dl`` (which it does not know) and the cell model plus ``A_dl exp(-h/decay)`` at the
-    separation ``h = max(-(depth + dx), 0)`` (constant ``A_dl`` after the fitted contact)."""
+    """``(cell, term)``: the cell model without the free double layer's amplitude ``A_dl``
+    (which it does not know), and the free double layer ``A_dl exp(-h/decay)`` at the
+    separation ``h = max(-(depth + dx), 0)`` (constant ``A_dl`` after the fitted contact);
+    ``(model, None)`` without one."""
     if decay is None:
-        return model, model
+        return model, None
 
     def cell(params, depth):
         return model({k: v for k, v in params.items() if k != "A_dl"}, depth)
 
-    def total(params, depth):
+    def term(params, depth):
         z = np.asarray(depth, dtype=float) + float(params.get("dx", 0.0))
-        h = np.clip(-z, 0.0, None)
-        return np.asarray(cell(params, depth), dtype=float) + \
-            float(params["A_dl"]) * np.exp(-h / decay)
-    return cell, total
+        return float(params["A_dl"]) * np.exp(-np.clip(-z, 0.0, None) / decay)
+    return cell, term
 
 
 def _joint_dl_entry(best, se, decay, coord, noise) -> dict:

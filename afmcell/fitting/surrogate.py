@@ -20,8 +20,8 @@ is its two nodes and one more on each side (clamped at the ends), so a node appe
 an axis's end changes the last interval. An axis with ``interp="cubic-left"`` takes the
 interval's two nodes and the two below it instead: a value between two nodes then depends on
 no node above the interval, and rows appended above an axis's end leave the table below them
-bit-identical (the capsule table's ``N`` axis, whose top rows came last). Below the first depth node the
-curve is continued as a power law (log-log linear) when both ``u`` and the value are log,
+bit-identical (the capsule table's ``N`` axis, whose top rows came last). Below the first
+depth node the curve is continued as a power law (log-log linear) when both ``u`` and the value are log,
 else linearly; beyond the last node it is continued linearly in force (Stage III is nearly
 linear) and :attr:`Surrogate.last_extrapolated` says so. Parameters outside the box raise.
 

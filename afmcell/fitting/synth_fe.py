@@ -280,10 +280,11 @@ def generate_fe(out_dir, *, n: int = 20, seed: int = 0, conditions=("milliq", "c
         cell = _draw(cond, rng, box)              # the same draws, in the same order
         cname = next(k for k, v in synth.CONDITIONS.items() if v is cond)
         cell0, run = by_key[(cname, factory.index)]
-        if noise_seed is None or noise_seed == seed:
+        if s_curve == seed:
             assert cell == cell0
         return FECurveContact(run, cell0, cond["medium"])
 
+    s_curve = seed if noise_seed is None else int(noise_seed)   # the draws besides the cell
     out = []
     for cname in conditions:
         folder = Path(out_dir) / cname
@@ -294,7 +295,6 @@ def generate_fe(out_dir, *, n: int = 20, seed: int = 0, conditions=("milliq", "c
                     progress(f"{cname}_{i:03d}: FE run failed: {failed[(cname, i)]}")
                 continue
             factory.index = i
-            s_curve = seed if noise_seed is None else int(noise_seed)
             curve, truth, _ = synth.synth_curve(cname, i, seed=s_curve, contact_factory=factory,
                                                 **kw)
             if s_curve != seed:         # the cells (and their FE runs) are from ``seed``

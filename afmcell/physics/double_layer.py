@@ -216,11 +216,12 @@ def sigma_for_contact_force(model: str, F0: float, lambda_D: float, **kw) -> flo
 
     Eq. (20) and the blunted cone with linear potentials are linear in ``sigma_c``
     (``sigma_c = sigma_ref F0 / F(sigma_ref)``); the Grahame superposition is monotone and
-    saturates (``tanh``), so it is solved by bisection in ``log |sigma_c|`` and raises
+    saturates (``tanh``), so it is solved by a bracketed root (Brent) in ``log |sigma_c|`` and
+    raises
     ``ValueError`` when ``F0`` exceeds its saturated force."""
     ref = float(PARAMS["sigma_c"].default)
-    f1 = float(force(model, 0.0, ref, lambda_D, **dict(kw)))
-    f2 = float(force(model, 0.0, 2.0 * ref, lambda_D, **dict(kw)))
+    f1 = float(force(model, 0.0, ref, lambda_D, **kw))
+    f2 = float(force(model, 0.0, 2.0 * ref, lambda_D, **kw))
     if not (f1 != 0.0 and math.isfinite(f1)):
         raise ValueError(f"the {model} force at contact is {f1!r} for sigma_c = {ref:g}")
     if abs(f2 - 2.0 * f1) <= 1e-9 * abs(f1):
@@ -228,7 +229,7 @@ def sigma_for_contact_force(model: str, F0: float, lambda_D: float, **kw) -> flo
     from scipy.optimize import brentq
     if F0 == 0:
         return 0.0
-    g = lambda u: float(force(model, 0.0, ref * math.exp(u), lambda_D, **dict(kw))) - F0  # noqa
+    g = lambda u: float(force(model, 0.0, ref * math.exp(u), lambda_D, **kw)) - F0  # noqa
     lo, hi = -40.0, 10.0
     if not g(lo) * g(hi) < 0:
         raise ValueError(f"no sigma_c gives a {model} force of {F0:.4g} N at contact "

@@ -318,3 +318,32 @@ def test_profile_side_ends_open_where_a_refit_leaves_the_range():
     assert _crossing(pts, 1, 4.0) is None           # that side open (never reached 2 sigma)
     assert _crossing(pts, -1, 1.0) == pytest.approx(-4e-9, rel=1e-6)
     assert not _m.isnan(pts[0][1])
+
+
+def test_adaptive_profile_walk_finds_the_closed_form_width_in_few_refits():
+    """contact_model._profile with ``reach``: on a profile known in closed form (chi^2 =
+    (x_c / 30 nm)^2 with the nuisance parameters on a line that moves with x_c: the refit must
+    follow it), a first step of 2 nm grows to the profile's width: each side crosses
+    Delta chi^2 = 1 at 30 nm (interpolated in sqrt(Delta chi^2): exact for a quadratic) and
+    stops past 4 within 8 refits, where 2 nm steps took 31; the old fixed walk (no reach)
+    is unchanged."""
+    from afmcell.fitting.contact_model import _crossing, _profile
+
+    class Prob:
+        S = 10e-9
+
+        def res(self, q):
+            x = q[0] * self.S
+            # the nuisance optimum moves with x_c: q1 = 1 + x/10nm, q2 = -2 + (x/20nm)^2
+            return np.array([x / 30e-9, q[1] - 1.0 - x / 10e-9,
+                             q[2] + 2.0 - (x / 20e-9) ** 2, q[3]])
+    q0 = np.array([0.0, 1.0, -2.0, 0.0])
+    pts = _profile(Prob(), q0, 0.0, 2e-9, max_steps=40, target=4.0, reach=80e-9, level=1.0)
+    for side in (-1, 1):
+        assert _crossing(pts, side, 1.0) == pytest.approx(side * 30e-9, rel=1e-4)
+        n_side = sum(1 for x, _ in pts if x * side > 0)
+        assert n_side <= 8
+        assert max(d for x, d in pts if x * side > 0) > 4.0
+    fixed = _profile(Prob(), q0, 0.0, 2e-9, max_steps=40, target=4.0)
+    assert sum(1 for x, _ in fixed if x > 0) == 31            # 2 nm steps to past 60 nm
+    assert _crossing(fixed, 1, 1.0) == pytest.approx(30e-9, rel=1e-4)

@@ -71,6 +71,21 @@ def load_capsule_table(method: str = "cubic"):
     return _load(capsule_table_path, CAPSULE_FORWARD, CAPSULE_T1_SETTINGS, method)
 
 
+class _Memo:
+    """The last ``size`` results of a function of a hashable key (first in, first out)."""
+
+    def __init__(self, size: int = 8):
+        self.size, self._d = size, {}
+
+    def get(self, key, compute):
+        out = self._d.get(key)
+        if out is None:
+            out = self._d[key] = compute()
+            if len(self._d) > self.size:
+                self._d.pop(next(iter(self._d)))
+        return out
+
+
 class CellModel:
     """``model(params, depth) -> force`` [N]: the FE capsule table in series with the FE
     envelope table.
@@ -98,6 +113,11 @@ class CellModel:
         # then uniform to 1 (the table's last node is 0.99; the last 1 % linear in force)
         self._v_unit = np.unique(np.concatenate([np.geomspace(1e-3, 0.2, 60),
                                                  np.linspace(0.2, 1.0, 161)]))
+        # the tables' curves of the last few parameter points (a fit's finite differences
+        # vary one parameter at a time: a step in p, E_e or the contact leaves the capsule's
+        # curve as it was, a step in t_c or N the envelope's); keyed by everything the tables
+        # are evaluated at, so a hit returns the very array the table would give
+        self._memo_cap, self._memo_env = _Memo(), _Memo()
         cv = self.c0 * float(self.base["v_w"])
         ax = {a.name: a for a in self.capsule.axes}["cv"]
         if not (ax.lo * (1 - 1e-9) <= cv <= ax.hi * (1 + 1e-9)):
@@ -111,13 +131,15 @@ class CellModel:
         try:
             coords, _, ds = self.capsule.reduction.reduce(p)
             p = self._onto_edge(p, coords)
-            coords, _, ds = self.capsule.reduction.reduce(p)
+            coords, fs, ds = self.capsule.reduction.reduce(p)
             self.capsule.coords_t(coords)
         except ParameterError as err:
             raise ParameterError(f"t_c = {float(p['t_c']):.4g} m, N = {float(p['N']):.4g} "
                                  f"m^-3 with a {self.R_t * 1e9:.3g} nm tip: outside the "
                                  f"capsule table ({err})") from None
-        F = np.asarray(self.capsule.force(p, self._v_unit * ds), dtype=float)
+        F = self._memo_cap.get((*coords.values(), fs, ds),
+                               lambda: np.asarray(self.capsule.force(p, self._v_unit * ds),
+                                                  dtype=float))
         # turgor stretches the envelope and thins the capsule bonded on it: the full FE's
         # II -> III onset comes earlier by THIN_S t_c s + THIN_0 (s = p R/(E_e t_e))
         s_t = (float(p.get("p", 0.0)) * float(p.get("R", 0.0))
@@ -164,7 +186,9 @@ class CellModel:
         depth = np.asarray(depth, dtype=float)
         dtop = float(max(depth.max(), 1e-9))
         g = dtop * self._g_unit
-        Fe = check_envelope(self.envelope.force(p, g))
+        ce, fe, de = self.envelope.reduction.reduce(p)
+        Fe = self._memo_env.get((*ce.values(), fe, de, dtop),
+                                lambda: check_envelope(self.envelope.force(p, g)))
         dc, Fc, dmax = self.capsule_curve(p)
         lF = np.linspace(math.log(min(Fe[0], Fc[0])), math.log(Fe[-1]), self.n)
         d_env = np.exp(_loglog(lF, np.log(Fe), np.log(g)))

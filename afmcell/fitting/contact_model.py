@@ -226,24 +226,50 @@ def _lsq(prob, q0, fixed_xc=None):
     return least_squares(res, q0[1:], x_scale="jac", method="lm", max_nfev=200)
 
 
-def _profile(prob, q_best, chi_min, step, max_steps=40, target=4.0):
-    """Profile chi^2 in x_c on both sides of the optimum until Delta chi^2 > target."""
-    pts = [(q_best[0] * prob.S, 0.0)]
+def _profile(prob, q_best, chi_min, step, max_steps=40, target=4.0, reach=None, level=1.0):
+    """Profile chi^2 in x_c on both sides of the optimum until Delta chi^2 > target.
+
+    Without ``reach``: ``max_steps`` steps of ``step``, each refit started from the last.
+    With ``reach`` [m] the walk adapts its step: each one aims at half the ``level`` width the
+    profile shows so far (``sqrt(Delta chi^2)`` grows linearly near the optimum, so the width
+    is ``w = dist sqrt(level / Delta chi^2)``), at least ``step``, at most twice the last,
+    up to ``reach`` from the optimum; each refit starts from the last two refits' values
+    extrapolated to the new ``x_c`` (a predictor, so a longer step stays in the valley the
+    profile follows), and a refit that fails after a longer step is retried from the last
+    point with half the step. A refit that fails at ``step`` ends that side open."""
+    x0 = q_best[0] * prob.S
+    pts = [(x0, 0.0)]
     for sign in (-1.0, 1.0):
-        q = np.asarray(q_best, float)
-        for i in range(1, max_steps + 1):
-            xc = q_best[0] * prob.S + sign * i * step
-            try:
-                r = _lsq(prob, q, fixed_xc=xc)
-            except (AfmcellError, ValueError, ArithmeticError):
-                break       # the refit leaves the family's range: this side ends open
-            if not np.all(np.isfinite(r.fun)):
+        path = [(0.0, np.asarray(q_best[1:], float))]     # (dist, refit values) so far
+        dist, h = 0.0, step
+        for _ in range(max_steps):
+            if reach is not None and dist >= reach * (1 - 1e-9):
                 break
+            last = dist
+            dist = dist + h if reach is None else min(dist + h, reach)
+            xc = x0 + sign * dist
+            q0 = path[-1][1]
+            if reach is not None and len(path) > 1:
+                (d1, q1), (d2, q2) = path[-2], path[-1]
+                q0 = q2 + (q2 - q1) * (dist - d2) / (d2 - d1)
+            try:
+                r = _lsq(prob, np.concatenate([[xc / prob.S], q0]), fixed_xc=xc)
+                ok = bool(np.all(np.isfinite(r.fun)))
+            except (AfmcellError, ValueError, ArithmeticError):
+                ok = False
+            if not ok and reach is not None and h > step:
+                dist, h = last, max(step, 0.5 * h)      # too long a step: retry shorter
+                continue
+            if not ok:
+                break       # the refit leaves the family's range: this side ends open
             dchi = max(float(np.sum(r.fun ** 2)) - chi_min, 0.0)
             pts.append((xc, dchi))
-            q = np.concatenate([[xc / prob.S], r.x])
+            path.append((dist, np.asarray(r.x, float)))
             if dchi > target:
                 break
+            if reach is not None:
+                w = dist * math.sqrt(level / dchi) if dchi > 0 else math.inf
+                h = min(max(step, 0.5 * w), 2.0 * h)
     pts.sort()
     return pts
 
@@ -350,15 +376,17 @@ def fit_model_contact(x, F, noise, *, family, x3: float, k3: float, x_on: float,
         s_xc_cov = s_t = s_k = None
     # profile likelihood in x_c (Delta chi^2 = scale^2 for one sigma)
     lvl = scale ** 2
-    # the walk's step follows the covariance's error (a quarter of it, at least profile_step)
-    # over the same reach (40 profile_steps a side): the crossing is interpolated between
-    # steps, within step^2/(8 sigma) of a quadratic profile's (0.2 nm at 28 nm), for a quarter
-    # of the refits where the contact is poorly determined
+    # the walk starts at a quarter of the covariance's error (at least profile_step, at most
+    # 10 of them) and then adapts its step to the width the profile shows (_profile), over
+    # the same reach (40 profile_steps a side); the crossing is interpolated in
+    # sqrt(Delta chi^2), exact for a quadratic profile. (Fixed steps of the first size took
+    # 20-57 refits on the CaCl2 curves, whose profile is ~3x wider than the covariance's.)
     step = profile_step
     if s_xc_cov is not None and math.isfinite(s_xc_cov):
         step = min(max(profile_step, 0.25 * float(s_xc_cov)), 10.0 * profile_step)
-    max_steps = max(4, math.ceil(40 * profile_step / step))
-    pts = _profile(prob, r.x, chi_min, step, max_steps=max_steps, target=4.0 * lvl)
+    reach = 40 * profile_step
+    pts = _profile(prob, r.x, chi_min, step, max_steps=40, target=4.0 * lvl, reach=reach,
+                   level=lvl)
     lo, hi = _crossing(pts, -1, lvl), _crossing(pts, 1, lvl)
     base = dict(x_c=x_c, x_c_interval=(lo, hi), x_c_stderr_cov=s_xc_cov, t_c=t_c,
                 t_c_stderr=s_t, k_e=k_e, k_e_stderr=s_k, offset=off, redchi=redchi,
@@ -369,7 +397,7 @@ def fit_model_contact(x, F, noise, *, family, x3: float, k3: float, x_on: float,
         open_side = "deeper" if lo is None else "farther"
         return ModelContact("not_determinable", reason=(
             f"flat likelihood profile of the contact: chi^2 does not rise by {lvl:.3g} on the "
-            f"{open_side} side within {max_steps * step * 1e9:.3g} nm"), **base)
+            f"{open_side} side within {reach * 1e9:.3g} nm"), **base)
     err = 0.5 * (hi - lo)
     base["x_c_stderr"] = err
     sens = {}

@@ -365,23 +365,38 @@ def test_real_curves_never_give_a_determined_p_or_E_e(real_curves, real_fits):
 
 @pytest.mark.bench
 def test_bench_cell_model_and_fit(model, capsys):
-    """Time of one forward evaluation (300 depths) and of fit_curve on a sample curve
-    (after start-up: the table and the gel material are loaded once per process)."""
+    """Time of one forward evaluation (300 depths), the baseline, and of fit_curve on every
+    sample curve after start-up (the tables and the gel material loaded once per process):
+    CPU (process time) and wall per curve, median and worst per bath, and as a multiple of the
+    forward evaluation measured in the same process (the issue's target: under 1 s a curve)."""
     import time
     from afmcell.fitting.pipeline import fit_file
     d = np.linspace(1e-9, 330e-9, 300)
     model(TRUTH, d)
+    # 50 distinct cells (the model keeps the last few curves: a repeated point is a lookup)
+    cells = [{**TRUTH, "t_c": TRUTH["t_c"] * (1 + 1e-3 * i), "p": TRUTH["p"] * (1 + 1e-3 * i)}
+             for i in range(50)]
     best = math.inf
     for _ in range(5):
         t0 = time.perf_counter()
-        for _ in range(50):
-            model(TRUTH, d)
-        best = min(best, (time.perf_counter() - t0) / 50)
-    path = ROOT / "sample_curves" / "milliq" / "milliq_001.csv"
-    next(fit_file(path, FitSettings()))
-    t0 = time.perf_counter()
-    r = next(fit_file(path, FitSettings()))
-    t_fit = time.perf_counter() - t0
+        for c in cells:
+            model(c, d)
+        best = min(best, (time.perf_counter() - t0) / len(cells))
+    next(fit_file(ROOT / "sample_curves" / "milliq" / "milliq_001.csv", FitSettings()))
+    lines = []
+    for bath in ("milliq", "cacl2"):
+        cpu, wall = [], []
+        for path in sorted((ROOT / "sample_curves" / bath).glob("*.csv")):
+            t0, c0 = time.perf_counter(), time.process_time()
+            next(fit_file(path, FitSettings()))
+            wall.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
+        assert cpu, bath
+        lines.append(f"{bath}: {len(cpu)} curves, CPU median {np.median(cpu):.2f} s, worst "
+                     f"{max(cpu):.2f} s; wall median {np.median(wall):.2f} s, worst "
+                     f"{max(wall):.2f} s; median = {np.median(wall) / best:.0f} forward "
+                     "evaluations")
     with capsys.disabled():
-        print(f"\ncell model: {best * 1e3:.3f} ms per 300-point curve; fit_curve "
-              f"{t_fit:.2f} s ({r.models['gel']['nfev']} model evaluations, 3 starts)")
+        print(f"\ncell model: {best * 1e3:.3f} ms per 300-point curve (the baseline)")
+        for line in lines:
+            print("fit_curve " + line)

@@ -17,6 +17,23 @@ The two act in series, ``d = d_capsule(F) + d_envelope(F)``, the capsule taking 
 than ``t_c - h_f`` (docs/inversion.md: the composition against full capsule-on-envelope FE
 runs); :class:`CellModel` is a ``model(params, depth) -> force`` callable for
 :func:`~afmcell.fitting.stage23.fit_stage23`.
+
+**The capsule as part of the wall** (``coupling=True``, docs/highn_coupling.md). The envelope
+table is the bare envelope under the tip; a stiff, thick capsule bonded on it bends with it,
+so the wall deflects less at the same force. With the two-layer plate's bending and stretching
+stiffness ``B``, ``Y`` (capsule: the free gel's small-strain ``E_c``, ``nu_c``) and Vella's
+point-load stiffness of the pressurised sphere
+(:func:`~afmcell.physics.composite_wall.wall_stiffening`):
+
+- Stage II (the capsule not yet compacted, ``F <= F_c``, ``F_c`` the capsule table's force at
+  its last node): the wall is ``K_II = k(B, Y)/k(B_e, Y_e)`` times stiffer than the bare
+  envelope, ``d_envelope(F) = w(F/K_II)``, ``w(F)`` the envelope table's deflection [m];
+- beyond (``F > F_c``): the capsule is compacted under the tip and missing within the tip's
+  contact radius ``a`` at the capsule's compacted depth; the force increments load a wall
+  whose capsule bends only outside ``a`` (``K_III``, the share of Reissner's bending energy
+  outside ``a``): ``d_envelope(F) = w(F_c/K_II) + w(F/K_III) - w(F_c/K_III)``.
+
+No constant is fitted; ``coupling=False`` gives the plain series (``K_II = K_III = 1``).
 """
 
 from __future__ import annotations
@@ -29,6 +46,8 @@ from typing import Mapping
 import numpy as np
 
 from ..errors import ParameterError
+from ..fe.scenes import contact_radius
+from ..physics.composite_wall import gel_layer_moduli, wall_stiffening
 from .surrogate_cell import _loglog, check_envelope, force_from_series
 
 CAPSULE_LABEL = "capsule: FE table (capsule on a rigid sphere, fe-capsule-t1)"
@@ -83,10 +102,11 @@ class CellModel:
     """
 
     def __init__(self, envelope=None, capsule=None, *, c0: float, R_t: float,
-                 half_angle: float, n: int = 400):
+                 half_angle: float, n: int = 400, coupling: bool = True):
         self.envelope = envelope if envelope is not None else load_envelope_table()
         self.capsule = capsule if capsule is not None else load_capsule_table()
         self.c0, self.R_t, self.half_angle, self.n = float(c0), float(R_t), float(half_angle), n
+        self.coupling = bool(coupling)
         self.base = dict(self.capsule.base_params)
         for k in ("E_e", "p", "t_c"):
             self.base.pop(k, None)
@@ -159,28 +179,67 @@ class CellModel:
             p["p"] = p_max
         return p
 
+    def wall(self, params: Mapping, d_compact: float | None = None) -> dict:
+        """The wall's stiffening over the bare envelope: ``K_II`` (capsule intact) and
+        ``K_III`` (capsule missing within the tip's contact radius at ``d_compact``, the
+        capsule's compacted depth), with the gel's ``E_c``, ``nu_c`` (module docstring)."""
+        p = {**self.base, **params}
+        if not self.coupling:
+            return {"K_II": 1.0, "K_III": 1.0}
+        if d_compact is None:
+            d_compact = self.capsule_curve(p)[2]
+        E_c, nu_c = gel_layer_moduli(p["N"], self.c0, chi=p["chi"], z0=p["z0"], C0=p["C0"],
+                                     v_w=p["v_w"], T=p["T"])
+        args = (float(p["p"]), float(p["R"]) - 0.5 * float(p["t_e"]), float(p["E_e"]),
+                float(p["t_e"]), float(p["nu"]), E_c, float(p["t_c"]), nu_c)
+        a = contact_radius(float(d_compact), self.R_t, self.half_angle)
+        w2, w3 = wall_stiffening(*args), wall_stiffening(*args, hole_radius=a)
+        return {"K_II": w2["K"], "K_III": w3["K"], "E_c": E_c, "nu_c": nu_c,
+                "hole_radius": a, "bending_length": w2["ell"], "phi": w3["phi"]}
+
+    def _compose(self, p: dict, dtop: float):
+        """``ln F`` grid and the envelope's and the capsule's depth on it (module docstring)."""
+        dc, Fc, dmax = self.capsule_curve(p)
+        w = self.wall(p, dmax)
+        k2, k3 = w["K_II"], w["K_III"]
+        # the envelope on a grid to twice the depth: the compacted stage's increments start
+        # from the envelope's deflection at F_c under K_III (beyond: the grid is widened)
+        g = (2.0 * dtop if self.coupling else dtop) * self._g_unit
+        Fe = check_envelope(self.envelope.force(p, g))
+        lfc, ldc = np.log(Fc), np.log(dc)
+        lF_c = float(lfc[-1])
+        l2 = np.log(k2 * Fe)
+        gb, l3 = g, np.log(k3 * Fe)
+        for _ in range(6):   # the compacted stage must reach dtop beyond w(F_c/K_III)
+            if lF_c >= l2[-1] or (l3[-1] > lF_c and gb[-1] - math.exp(
+                    float(_loglog(np.array([lF_c]), l3, np.log(gb))[0])) >= dtop):
+                break
+            gb = 4.0 * gb
+            l3 = np.log(k3 * check_envelope(self.envelope.force(p, gb)))
+        top = l2[-1] if lF_c >= l2[-1] else l3[-1]
+        lF = np.linspace(math.log(min(k2 * Fe[0], Fc[0])), top, self.n)
+        lFm = np.minimum(lF, lF_c)
+        lgb = np.log(gb)
+        d_env = (np.exp(_loglog(lFm, l2, np.log(g)))
+                 + np.exp(_loglog(lF, l3, lgb)) - np.exp(_loglog(lFm, l3, lgb)))
+        d_cap = np.exp(_loglog(lF, lfc, ldc))
+        d_cap = np.where(lF > lF_c, dmax, d_cap)       # compacted: no more depth
+        return lF, d_env, d_cap
+
     def __call__(self, params: Mapping, depth) -> np.ndarray:
         p = self._clamped(params)
         depth = np.asarray(depth, dtype=float)
-        dtop = float(max(depth.max(), 1e-9))
-        g = dtop * self._g_unit
-        Fe = check_envelope(self.envelope.force(p, g))
-        dc, Fc, dmax = self.capsule_curve(p)
-        lF = np.linspace(math.log(min(Fe[0], Fc[0])), math.log(Fe[-1]), self.n)
-        d_env = np.exp(_loglog(lF, np.log(Fe), np.log(g)))
-        lfc, ldc = np.log(Fc), np.log(dc)
-        d_cap = np.exp(_loglog(lF, lfc, ldc))
-        d_cap = np.where(lF > lfc[-1], dmax, d_cap)       # compacted: no more depth
+        lF, d_env, d_cap = self._compose(p, float(max(depth.max(), 1e-9)))
         return force_from_series(depth, lF, d_env + d_cap)
 
     def envelope_depth(self, params: Mapping, depth) -> np.ndarray:
         """The envelope's share of the depth at the model's force (to flag a fit that uses the
         table beyond its deepest node)."""
         p = self._clamped(params)
-        F = self(p, depth)
-        g = np.geomspace(1e-11, max(float(np.max(depth)), 1e-9), self.n)
-        Fe = np.asarray(self.envelope.force(p, g), dtype=float)
-        return np.interp(F, Fe, g)
+        depth = np.asarray(depth, dtype=float)
+        lF, d_env, d_cap = self._compose(p, float(max(depth.max(), 1e-9)))
+        F = force_from_series(depth, lF, d_env + d_cap)
+        return np.interp(np.log(np.maximum(F, 1e-300)), lF, d_env, left=0.0)
 
     def describe(self) -> dict:
         env = self.envelope
@@ -194,7 +253,10 @@ class CellModel:
                 "envelope_fixed": {k: env.base_params.get(k) for k in
                                    ("t_e", "nu", "R_t", "half_angle")},
                 "envelope_depth_max": self.envelope_depth_max,
-                "composition": "series: d = d_capsule(F) + d_envelope(F)",
+                "composition": ("series: d = d_capsule(F) + d_envelope(F), the envelope's "
+                                "share stiffened by the capsule bonded on it (K_II, K_III: "
+                                "two-layer plate, Vella's sphere)" if self.coupling else
+                                "series: d = d_capsule(F) + d_envelope(F)"),
                 "c0": self.c0, "R_t": self.R_t, "half_angle": self.half_angle}
 
 

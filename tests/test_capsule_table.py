@@ -238,18 +238,51 @@ N26_RUNS = Path(__file__).parent / "data" / "fe_box_runs_n26.npz"
 N25_27_RUNS = Path(__file__).parent / "data" / "fe_box_runs_n25_27.npz"
 
 
-@pytest.mark.xfail(strict=True, reason="measured shortfall (docs/inversion.md, session 6): "
-                   "at N 5e25-1.9e26 the series composition is 5.7 % (Stage II) and 38 % "
-                   "(Stage III) off the full FE, at 1.4e25-4.8e26 13.5 % and 13.9 %, median of "
-                   "run medians: the compressed capsule carries load as part of the wall, the "
-                   "envelope deflects 2.5-12x less than under the bare tip; the fit's box stays "
-                   "at N <= 1e25")
+#: the stored runs below 1e25 m^-3, where the plain series is within ~1 % (median)
+LOW_N_RUNS = [Path(__file__).parent / "data" / "fe_box_runs_highN.npz",
+              Path(__file__).parent / "data" / "fe_box_runs.npz",
+              Path(__file__).parent.parent / "sample_curves" / "fe_runs.npz"]
+
+
+def _bench(path, coupling):
+    """Per stage the median of the stored runs' median relative force errors (what
+    ``afmcell bench surrogate`` reports as "median of run medians", without its timing)."""
+    from afmcell.fitting.cell_model import composition_errors
+    from afmcell.fitting.synth_fe import load_runs
+    per = {"II": [], "III": []}
+    runs = [(c, r) for c, r in load_runs(path).values() if not isinstance(r, str)]
+    for cell_, run in runs:
+        sp = run["spec"]
+        model = CellModel(c0=float(sp["c0"]), R_t=float(sp["R_t"]),
+                          half_angle=float(sp["half_angle"]), coupling=coupling)
+        e = composition_errors(run, cell_, float(sp["c0"]), model=model)
+        for st in per:
+            if e[st]:
+                per[st].append(e[st]["median"])
+    return len(runs), {st: {"median": float(np.median(v))} for st, v in per.items()}
+
+
 @pytest.mark.parametrize("path,n_runs", [(N26_RUNS, 6), (N25_27_RUNS, 9)])
 def test_composition_within_a_few_percent_at_high_n(path, n_runs):
-    from afmcell.fitting.surrogate_bench import bench_cell_model
+    """The capsule as part of the wall (cell_model.py, docs/highn_coupling.md) against the
+    full FE at N 1.4e25-4.8e26: median of the run medians 0.8 / 1.2 % (Stage II) and 3.7 /
+    2.8 % (Stage III); the plain series was 5.7 / 13.5 % and 38 / 13.9 %."""
     if not path.exists():
         pytest.skip(f"{path} is not present")
-    res = bench_cell_model(path, ladder=(("cubic", 400),))
-    assert res["n_runs"] == n_runs and not res["skipped"]
-    st = {r["stage"]: r for r in res["rows"]}
-    assert st["II"]["median"] < 0.03 and st["III"]["median"] < 0.05, st
+    n, st = _bench(path, True)
+    assert n == n_runs
+    assert st["II"]["median"] < 0.02 and st["III"]["median"] < 0.05, st
+    _, plain = _bench(path, False)       # the test catches the series' error
+    assert plain["II"]["median"] > 0.04 or plain["III"]["median"] > 0.10, plain
+
+
+@pytest.mark.parametrize("path", LOW_N_RUNS, ids=lambda p: p.name)
+def test_wall_coupling_leaves_the_composition_below_1e25(path):
+    """Below 1e25 m^-3 the capsule's stiffening is small (K_II 1.0-1.6): the run medians'
+    median moves by less than 0.2 % in Stage II, and Stage III gets no worse by more."""
+    if not path.exists():
+        pytest.skip(f"{path} is not present")
+    _, new = _bench(path, True)
+    _, old = _bench(path, False)
+    assert abs(new["II"]["median"] - old["II"]["median"]) < 2e-3, (new, old)
+    assert new["III"]["median"] < old["III"]["median"] + 2e-3, (new, old)

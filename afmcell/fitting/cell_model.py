@@ -211,7 +211,7 @@ class CellModel:
         l2 = np.log(k2 * Fe)
         gb, l3 = g, np.log(k3 * Fe)
         for _ in range(6):   # the compacted stage must reach dtop beyond w(F_c/K_III)
-            if lF_c >= l2[-1] or (l3[-1] > lF_c and gb[-1] - math.exp(
+            if not self.coupling or lF_c >= l2[-1] or (l3[-1] > lF_c and gb[-1] - math.exp(
                     float(_loglog(np.array([lF_c]), l3, np.log(gb))[0])) >= dtop):
                 break
             gb = 4.0 * gb

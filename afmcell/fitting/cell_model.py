@@ -98,7 +98,9 @@ class CellModel:
     parameters: ``t_e``, ``nu``, ``v_w``, ``T``, the gel constants); ``c0`` the bath,
     ``R_t``/``half_angle`` the tip of the curve. Both tables are for a 15 deg half-angle; the
     capsule table scales exactly with ``R_t/t_c``, the envelope table is for Table 1's tip
-    (recorded in :meth:`describe`).
+    (recorded in :meth:`describe`). ``coupling``: the envelope's share stiffened by the
+    capsule bonded on it (``K_II``, ``K_III``, module docstring; measured against the stored
+    full FE runs in docs/highn_coupling.md), else the plain series.
     """
 
     def __init__(self, envelope=None, capsule=None, *, c0: float, R_t: float,
@@ -198,7 +200,8 @@ class CellModel:
                 "hole_radius": a, "bending_length": w2["ell"], "phi": w3["phi"]}
 
     def _compose(self, p: dict, dtop: float):
-        """``ln F`` grid and the envelope's and the capsule's depth on it (module docstring)."""
+        """``ln F`` grid, the envelope's and the capsule's depth on it (module docstring) and
+        the deflection at which the envelope table is read."""
         dc, Fc, dmax = self.capsule_curve(p)
         w = self.wall(p, dmax)
         k2, k3 = w["K_II"], w["K_III"]
@@ -220,26 +223,28 @@ class CellModel:
         lF = np.linspace(math.log(min(k2 * Fe[0], Fc[0])), top, self.n)
         lFm = np.minimum(lF, lF_c)
         lgb = np.log(gb)
-        d_env = (np.exp(_loglog(lFm, l2, np.log(g)))
-                 + np.exp(_loglog(lF, l3, lgb)) - np.exp(_loglog(lFm, l3, lgb)))
+        w2 = np.exp(_loglog(lFm, l2, np.log(g)))
+        w3 = np.exp(_loglog(lF, l3, lgb))
+        d_env = w2 + w3 - np.exp(_loglog(lFm, l3, lgb))
         d_cap = np.exp(_loglog(lF, lfc, ldc))
         d_cap = np.where(lF > lF_c, dmax, d_cap)       # compacted: no more depth
-        return lF, d_env, d_cap
+        return lF, d_env, d_cap, np.where(lF > lF_c, w3, w2)   # the last: where w is read
 
     def __call__(self, params: Mapping, depth) -> np.ndarray:
         p = self._clamped(params)
         depth = np.asarray(depth, dtype=float)
-        lF, d_env, d_cap = self._compose(p, float(max(depth.max(), 1e-9)))
+        lF, d_env, d_cap, _ = self._compose(p, float(max(depth.max(), 1e-9)))
         return force_from_series(depth, lF, d_env + d_cap)
 
     def envelope_depth(self, params: Mapping, depth) -> np.ndarray:
-        """The envelope's share of the depth at the model's force (to flag a fit that uses the
-        table beyond its deepest node)."""
+        """The envelope table's deflection read at the model's force (to flag a fit that uses
+        the table beyond its deepest node): ``w(F/K_II)`` before the capsule's compaction,
+        ``w(F/K_III)`` after; the plain series' envelope share with ``coupling=False``."""
         p = self._clamped(params)
         depth = np.asarray(depth, dtype=float)
-        lF, d_env, d_cap = self._compose(p, float(max(depth.max(), 1e-9)))
+        lF, d_env, d_cap, w_read = self._compose(p, float(max(depth.max(), 1e-9)))
         F = force_from_series(depth, lF, d_env + d_cap)
-        return np.interp(np.log(np.maximum(F, 1e-300)), lF, d_env, left=0.0)
+        return np.interp(np.log(np.maximum(F, 1e-300)), lF, w_read, left=0.0)
 
     def describe(self) -> dict:
         env = self.envelope

@@ -7,6 +7,8 @@
 - the part the reduction leaves out, the cell radius, measured against the FE (R 200 vs
   800 nm: within the stated 3 %);
 - the cell model refuses a point outside the table instead of extrapolating.
+- the cell model's composition against the stored full FE runs at N 1.4e25-4.8e26 (the
+  capsule as part of the wall, docs/highn_coupling.md) and unchanged below 1e25.
 """
 
 from __future__ import annotations

@@ -215,6 +215,14 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
         params = _bounds(params, res.best, priors, fix, model, contact_measured=measured)
         params = _separability(params, res, redchi, warnings)
         params = _with_stiffness(params, res)
+    n_box = gel["box"].get("N")
+    if params["N"].status == "fitted" and n_box and "N" not in priors:
+        # docs/highn_coupling.md: a capsule denser than the box can be mimicked by a thicker,
+        # softer one inside it, with a good fit and small errors (4 of 15 FE-made cells)
+        warnings.append(f"N is fitted within the model's box ({n_box[0]:.3g}-{n_box[1]:.3g} "
+                        "m^-3): a denser capsule can be mimicked by a thicker, softer one "
+                        "inside it with a good fit (docs/highn_coupling.md); check t_c "
+                        "against imaging where N is in the box's upper decade")
     depth_env = float(np.max(model.envelope_depth(res.best, d + float(res.best.get("dx", 0.0)))))
     gel["envelope_depth_reached"] = depth_env
     if depth_env > model.envelope_depth_max:

@@ -4,8 +4,9 @@ From the covariance of a fit (and, if computed, the profile likelihoods of
 :mod:`afmcell.fitting.profile`) each parameter is flagged when
 
 - ``high_correlation``: ``|r| > corr_threshold`` with another free parameter (default 0.95),
-- ``large_stderr``: relative standard error above ``rel_stderr_max`` (default 0.5; for a
-  parameter fitted as ``log10 x`` the relative error is ``ln(10) * stderr``),
+- ``large_stderr``: relative standard error above its limit (:func:`rel_stderr_limit`: 0.5,
+  tighter for ``p`` and ``E_e``, :data:`REL_STDERR_MAX`; for a parameter fitted as
+  ``log10 x`` the relative error is ``ln(10) * stderr``),
 - ``flat_profile`` / ``one_sided_profile``: its profile stays below the threshold up to a bound,
 - ``no_covariance``: the fit could not estimate the covariance (singular Jacobian).
 
@@ -43,6 +44,25 @@ PAIR_REASONS = {frozenset({"p", "E_e"}): "p and E_e are not separable from one S
 #: physical reasons for single parameters that are poorly determined
 SINGLE_REASONS = {"N": "the Stage II force is within the noise, so N is not determined",
                   "t_c": "the start of the steep rise (Stage II -> III) is not resolved"}
+
+
+#: the relative standard error above which a parameter is not reported as determined
+DEFAULT_REL_STDERR_MAX = 0.5
+#: tighter limits where the tool claims a precision (issue 6: ``p`` and ``E_e`` to 10 %
+#: median error): a value is reported only when its stated error could deliver it; measured
+#: on 330 FE-made curves (docs/inversion.md, session 7): no ``p`` there has a relative
+#: error below 0.30 (where 0.5 let 14 through with median errors 14-40 %)
+REL_STDERR_MAX = {"p": 0.25, "E_e": 0.25}
+
+
+def rel_stderr_limit(name: str, rel_stderr_max=None) -> float:
+    """The limit on ``name``'s relative standard error: ``rel_stderr_max`` a mapping (name ->
+    limit, others from :data:`REL_STDERR_MAX` / the default), a number (the loosest limit for
+    every parameter: the per-parameter limits only tighten it) or None (the defaults)."""
+    own = REL_STDERR_MAX.get(name, DEFAULT_REL_STDERR_MAX)
+    if isinstance(rel_stderr_max, Mapping):
+        return float(rel_stderr_max.get(name, own))
+    return own if rel_stderr_max is None else min(float(rel_stderr_max), own)
 
 
 def fix_hint(name: str) -> str:
@@ -125,12 +145,13 @@ def relative_stderr(value: float, stderr: float | None, log: bool) -> float | No
 
 
 def assess(names, values, stderrs, cov, *, log=(), corr_threshold: float = 0.95,
-           rel_stderr_max: float = 0.5, profiles: Mapping | None = None,
+           rel_stderr_max=None, profiles: Mapping | None = None,
            fixable: Mapping | None = None, combos: Mapping | None = None) -> dict:
     """One :class:`Verdict` per name; see the module docstring.
 
     ``names`` are the physical names (``values``/``stderrs``/``cov`` in fitted coordinates,
-    log10 for those in ``log``); ``profiles``: name -> ProfileInterval; ``fixable``: name ->
+    log10 for those in ``log``); ``rel_stderr_max``: see :func:`rel_stderr_limit`;
+    ``profiles``: name -> ProfileInterval; ``fixable``: name ->
     hint text (default :func:`fix_hint`); ``combos``: frozenset of names -> text of the
     determined combination, appended to the reason.
     """
@@ -144,6 +165,7 @@ def assess(names, values, stderrs, cov, *, log=(), corr_threshold: float = 0.95,
     for i, n in enumerate(names):
         flags, partners = [], []
         rse = relative_stderr(values[i], stderrs[i], n in log)
+        lim = rel_stderr_limit(n, rel_stderr_max)
         if corr is None:
             flags.append("no_covariance")
         else:
@@ -155,7 +177,7 @@ def assess(names, values, stderrs, cov, *, log=(), corr_threshold: float = 0.95,
         if rse is None:
             if "no_covariance" not in flags:
                 flags.append("no_covariance")
-        elif rse > rel_stderr_max:
+        elif rse > lim:
             flags.append("large_stderr")
         prof = profiles.get(n)
         if prof is not None:
@@ -166,8 +188,7 @@ def assess(names, values, stderrs, cov, *, log=(), corr_threshold: float = 0.95,
         blocking = [f for f in flags if f in BLOCKING]
         reason = None
         if blocking:
-            reason = _reason(n, flags, partners, rse, rel_stderr_max, corr, names, prof,
-                             hint, combos)
+            reason = _reason(n, flags, partners, rse, lim, corr, names, prof, hint, combos)
         out[n] = Verdict(n, not blocking, tuple(flags), tuple(partners), reason, rse)
     return out
 
@@ -181,6 +202,8 @@ def _reason(n, flags, partners, rse, rse_max, corr, names, prof, hint, combos):
         key = frozenset({n, m})
         why = PAIR_REASONS.get(key, f"{n} and {m} are not separately determined")
         parts.append(f"{why} (correlation {r:+.3f})")
+        if "large_stderr" in flags:
+            parts.append(_precision(n, rse, rse_max))
         combo = next((t for k, t in combos.items() if n in k), None)
         if combo:
             parts.append(f"the data determine {combo}")
@@ -191,7 +214,7 @@ def _reason(n, flags, partners, rse, rse_max, corr, names, prof, hint, combos):
                                 or "one_sided_profile" in flags):
         parts.append(SINGLE_REASONS[n])
     if "large_stderr" in flags:
-        parts.append(f"relative standard error {100 * rse:.0f} % exceeds {100 * rse_max:.0f} %")
+        parts.append(_precision(n, rse, rse_max))
     if "no_covariance" in flags:
         parts.append("the covariance could not be estimated (singular or flat chi-square)")
     if prof is not None and prof.flat:
@@ -204,6 +227,11 @@ def _reason(n, flags, partners, rse, rse_max, corr, names, prof, hint, combos):
                      f"{'<' if side == 'upper' else '>'} {_q(n, lim)}")
     parts.append(f"fix it with {hint(n)}")
     return "; ".join(parts)
+
+
+def _precision(n, rse, rse_max):
+    return (f"its relative standard error {100 * rse:.0f} % exceeds the {100 * rse_max:.0f} % "
+            f"to which {n} is reported")
 
 
 def _q(name: str, value: float) -> str:

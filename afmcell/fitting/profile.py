@@ -26,6 +26,10 @@ import lmfit
 
 from ..errors import ParameterError
 
+#: |r(p, E_e)| above which the Stage II/III fit reports ``E_e``'s error from
+#: :func:`valley_interval` instead of the Jacobian's linear marginal (docs/inversion.md)
+VALLEY_CORR = 0.99
+
 
 @dataclass(frozen=True)
 class ProfileInterval:
@@ -198,3 +202,154 @@ def profile_all(fit, names=None, *, result=None, **kw) -> dict:
     res = result if result is not None else fit
     names = names or [n for n, p in res.params.items() if p.vary and not p.expr]
     return {n: profile_interval(fit, n, result=result, **kw) for n in names}
+
+
+@dataclass(frozen=True)
+class ValleyInterval:
+    """A profile interval of one coordinate along a curved valley (:func:`valley_interval`),
+    in the fit's own coordinates ``q``."""
+
+    best: float
+    lower: float
+    upper: float
+    lower_open: bool
+    upper_open: bool
+    threshold: float
+    grid: tuple = ()
+    dchi2: tuple = ()                 # relative to the lowest chi-square seen
+    n_evals: int = 0
+    improved: bool = False            # a lower chi-square than the fit's was found
+    q_min: float | None = None        # where the lowest chi-square was seen
+    chi2_drop: float = 0.0            # by how much it is below the fit's
+
+    @property
+    def closed(self) -> bool:
+        return not (self.lower_open or self.upper_open)
+
+    @property
+    def half_width(self) -> float | None:
+        return 0.5 * (self.upper - self.lower) if self.closed else None
+
+
+def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
+                    lower=0.0, upper=1.0, step: float | None = None, growth: float = 1.6,
+                    max_steps: int = 7, max_bisect: int = 5, ftol: float = 1e-3,
+                    first: float = 0.3, diff_step: float = 1e-5, chi2_min: float | None = None) -> ValleyInterval:
+    """Profile of coordinate ``target`` of a least-squares fit along a curved valley, cheaply.
+
+    ``resid(q) -> weighted residuals`` (a vector of the fit's coordinates ``q``), ``q_best``
+    the optimum, ``J`` the residuals' Jacobian there (the first step: ``first`` of
+    ``target``'s Jacobian error, unless ``step`` is given). At each profiled value every
+    other coordinate is re-fitted (``scipy.optimize.least_squares``, trust-region, with the
+    loose relative tolerance ``ftol`` on chi-square: intervals within 0.2 % of those with
+    1e-4 on three valley curves, at 3/4 of the cost), warm-started from the previous point
+    extrapolated along the valley (secant: the valley's curvature is followed, not its
+    tangent at the optimum). Walked outwards in steps growing by ``growth`` until
+    ``Delta chi^2 >= threshold`` (at most ``max_steps`` a side); a step that lands above
+    4 ``threshold`` is bisected (at most ``max_bisect`` re-fits) until it does not, as a
+    profile that bends (a partner at its bound: a wall) would be misread; the crossings are
+    interpolated linearly in ``sqrt(Delta chi^2)`` (exact for a quadratic profile) with
+    ``Delta`` from the lowest chi-square seen (the fit's, or lower where the walk found a
+    better point: ``improved``). A side that reaches the bound (or ``max_steps``) below the
+    threshold is open. ``lower``/``upper``: bounds of every coordinate.
+
+    Cheaper than :func:`profile_interval` (lmfit re-fits with its default tolerances) by the
+    loose tolerance, the warm start along the valley and the interpolated crossing (no root
+    search): 5-8 re-fits of ~30 residual evaluations each.
+    """
+    from scipy.optimize import least_squares
+    q0 = np.asarray(q_best, dtype=float)
+    k = q0.size
+    lo = np.broadcast_to(np.asarray(lower, dtype=float), (k,)).copy()
+    hi = np.broadcast_to(np.asarray(upper, dtype=float), (k,)).copy()
+    others = [i for i in range(k) if i != target]
+    n_ev = 0
+
+    def resid_at(v, u):
+        nonlocal n_ev
+        n_ev += 1
+        z = q0.copy()
+        z[others] = u
+        z[target] = v
+        return np.asarray(resid(z), dtype=float)
+    r_fit = resid_at(q0[target], q0[others])
+    c_fit = float(r_fit @ r_fit)
+    c0 = min(float(chi2_min), c_fit) if chi2_min is not None else c_fit
+    if step is None:
+        from .identify import covariance_from_jacobian
+        step = first * math.sqrt(max(covariance_from_jacobian(J)[target, target], 0.0))
+    span_t = hi[target] - lo[target]
+    step = float(np.clip(step, 1e-6 * span_t, 0.25 * span_t))
+    # least_squares needs a start strictly inside its bounds
+    eps = 1e-9 * (hi[others] - lo[others])
+
+    def refit(v, u):
+        u = np.clip(u, lo[others] + eps, hi[others] - eps)
+        if not others:
+            r = resid_at(v, u)
+            return u, float(r @ r)
+        sol = least_squares(lambda uu: resid_at(v, uu), u, bounds=(lo[others], hi[others]),
+                            method="trf", ftol=ftol, xtol=1e-8, diff_step=diff_step)
+        return sol.x, float(2.0 * sol.cost)
+
+    pts = [(float(q0[target]), c_fit)]
+    for sign in (-1.0, 1.0):
+        bound = lo[target] if sign < 0 else hi[target]
+        prev_v, prev_u, prev2 = float(q0[target]), q0[others].copy(), None
+        h = step
+        for _ in range(max_steps):
+            v = prev_v + sign * h
+            at_bound = (sign < 0 and v <= bound) or (sign > 0 and v >= bound)
+            v = float(bound) if at_bound else float(v)
+            start = prev_u.copy()
+            if prev2 is not None:             # secant prediction along the valley
+                start += (prev_u - prev2[1]) * (v - prev_v) / (prev_v - prev2[0])
+            u, cv = refit(v, start)
+            pts.append((v, cv))
+            if cv - c0 >= threshold:
+                # far above: the profile bends (e.g. a partner reached its bound and a wall
+                # begins): bisect towards the crossing, interpolation would misplace it
+                a_v, a_u = prev_v, prev_u
+                for _ in range(max_bisect):
+                    if cv - c0 <= 4.0 * threshold:
+                        break
+                    m = 0.5 * (a_v + v)
+                    um, cm = refit(m, a_u + (u - a_u) * 0.5)
+                    pts.append((m, cm))
+                    if cm - c0 >= threshold:
+                        v, u, cv = m, um, cm
+                    else:
+                        a_v, a_u = m, um
+                break
+            if at_bound:
+                break
+            prev2, prev_v, prev_u = (prev_v, prev_u), v, u
+            h *= growth
+    pts.sort(key=lambda t: t[0])
+    grid = np.array([t[0] for t in pts])
+    chis = np.array([t[1] for t in pts])
+    i_min = int(np.argmin(chis))
+    c_ref = float(chis[i_min])
+    dch = np.maximum(chis - c_ref, 0.0)
+
+    # the crossings, from the lowest point outwards
+    lower_v, lo_open = float(grid[0]), True
+    for j in range(i_min - 1, -1, -1):
+        if dch[j] >= threshold:
+            a, b = math.sqrt(dch[j + 1]), math.sqrt(dch[j])
+            lower_v = float(grid[j + 1] + (math.sqrt(threshold) - a) / (b - a)
+                            * (grid[j] - grid[j + 1]))
+            lo_open = False
+            break
+    upper_v, up_open = float(grid[-1]), True
+    for j in range(i_min + 1, grid.size):
+        if dch[j] >= threshold:
+            a, b = math.sqrt(dch[j - 1]), math.sqrt(dch[j])
+            upper_v = float(grid[j - 1] + (math.sqrt(threshold) - a) / (b - a)
+                            * (grid[j] - grid[j - 1]))
+            up_open = False
+            break
+    improved = c_ref < c_fit - 1e-6 * max(1.0, abs(c_fit)) - 1e-3 * threshold
+    return ValleyInterval(float(q0[target]), lower_v, upper_v, lo_open, up_open,
+                          float(threshold), tuple(map(float, grid)), tuple(map(float, dch)),
+                          n_ev, bool(improved), float(grid[i_min]), float(c_fit - c_ref))

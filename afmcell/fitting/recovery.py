@@ -73,6 +73,16 @@ def fit_one(path: Path, *, use_radius: bool = True, settings: FitSettings | None
         row["params"][n] = d
     stages = {s.name: s.present for s in res.stages}
     row["stages"] = stages
+    gel = res.models.get("gel")
+    if gel:
+        # what the verdicts were made from, for every parameter (also the withheld ones):
+        # a determinability threshold can then be studied on the rows without refitting
+        ident = gel.get("identifiability", {})
+        row["gel"] = {"best": {n: gel.get("best", {}).get(n) for n in NAMES},
+                      "relative_stderr": {n: v.get("relative_stderr") for n, v in ident.items()},
+                      "flags": {n: v.get("flags") for n, v in ident.items()},
+                      "corr_p_E_e": res.correlations.get("p|E_e"),
+                      "profiles": gel.get("profiles", {}), "redchi": gel.get("redchi")}
     return row
 
 

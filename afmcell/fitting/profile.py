@@ -233,7 +233,7 @@ class ValleyInterval:
 
 def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
                     lower=0.0, upper=1.0, step: float | None = None, growth: float = 1.6,
-                    max_steps: int = 7, max_bisect: int = 5, ftol: float = 1e-3,
+                    max_steps: int = 7, max_bisect: int = 5, ftol: float = 1e-4,
                     first: float = 0.3, diff_step: float = 1e-5, chi2_min: float | None = None) -> ValleyInterval:
     """Profile of coordinate ``target`` of a least-squares fit along a curved valley, cheaply.
 
@@ -241,8 +241,9 @@ def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
     the optimum, ``J`` the residuals' Jacobian there (the first step: ``first`` of
     ``target``'s Jacobian error, unless ``step`` is given). At each profiled value every
     other coordinate is re-fitted (``scipy.optimize.least_squares``, trust-region, with the
-    loose relative tolerance ``ftol`` on chi-square: intervals within 0.2 % of those with
-    1e-4 on three valley curves, at 3/4 of the cost), warm-started from the previous point
+    relative tolerance ``ftol`` on chi-square: 1e-4, ~0.02 at chi-square 200, gives the
+    intervals of 1e-5 and 1e-6 on an FE curve where 1e-3 stopped a re-fit 1.3 above its
+    minimum and halved that side), warm-started from the previous point
     extrapolated along the valley (secant: the valley's curvature is followed, not its
     tangent at the optimum). Walked outwards in steps growing by ``growth`` until
     ``Delta chi^2 >= threshold`` (at most ``max_steps`` a side); a step that lands above
@@ -254,8 +255,8 @@ def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
     threshold is open. ``lower``/``upper``: bounds of every coordinate.
 
     Cheaper than :func:`profile_interval` (lmfit re-fits with its default tolerances) by the
-    loose tolerance, the warm start along the valley and the interpolated crossing (no root
-    search): 5-8 re-fits of ~30 residual evaluations each.
+    tolerance, the warm start along the valley and the interpolated crossing (no root
+    search): 5-10 re-fits of 15-40 residual evaluations each.
     """
     from scipy.optimize import least_squares
     q0 = np.asarray(q_best, dtype=float)

@@ -137,3 +137,21 @@ def test_valley_interval_of_E_e_is_the_profile(seed):
     # the value is withheld at this precision (above E_e's limit), never reported as precise
     assert rse > identify.REL_STDERR_MAX["E_e"]
     assert r.parameters["E_e"].status == "not_determinable"
+
+
+def test_surrogate_model_error_on_E_e_is_added_in_quadrature():
+    """With a forward model that has an error (the FE surrogate: model_rel_error > 0), E_e's
+    relative error gets the surrogate's own 5 % on E_e in quadrature; a closed form does not."""
+    from afmcell.fitting.profile import E_E_MODEL_REL_ERROR
+    d, f = _data(4, 10e-12, eps=1.0)
+    model = functools.partial(toy_valley, eps=1.0)
+    kw = dict(noise=10e-12, starts=2, seed=0, fix={"t_c": T_C, "N": N_C}, compare=False)
+    exact = stage23.fit_stage23(d, f, model, **kw)
+    sur = stage23.fit_stage23(d, f, model, model_rel_error=1e-9, **kw)
+    r0 = exact.models["gel"]["identifiability"]["E_e"]["relative_stderr"]
+    r1 = sur.models["gel"]["identifiability"]["E_e"]["relative_stderr"]
+    assert exact.models["gel"]["E_e_model_rel_error"] == 0.0
+    assert sur.models["gel"]["E_e_model_rel_error"] == E_E_MODEL_REL_ERROR > 0
+    assert r1 == pytest.approx(math.hypot(r0, E_E_MODEL_REL_ERROR), rel=0.01)
+    assert sur.parameters["E_e"].stderr == pytest.approx(r1 * sur.parameters["E_e"].value,
+                                                         rel=1e-6)

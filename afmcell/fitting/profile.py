@@ -29,6 +29,11 @@ from ..errors import ParameterError
 #: |r(p, E_e)| above which the Stage II/III fit reports ``E_e``'s error from
 #: :func:`valley_interval` instead of the Jacobian's linear marginal (docs/inversion.md)
 VALLEY_CORR = 0.99
+#: the FE surrogate's own relative error on a fitted E_e, added to its error in quadrature
+#: by the Stage II/III fit when its forward model has an error (``model_rel_error`` > 0): on
+#: 330 FE-made curves E_e's errors have a floor of ~8 % at any stated error; 5 % brings both
+#: boxes' 68 % coverage into 60-76 % (docs/inversion.md, session 7)
+E_E_MODEL_REL_ERROR = 0.05
 
 
 @dataclass(frozen=True)
@@ -234,7 +239,8 @@ class ValleyInterval:
 def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
                     lower=0.0, upper=1.0, step: float | None = None, growth: float = 1.6,
                     max_steps: int = 7, max_bisect: int = 5, ftol: float = 1e-4,
-                    first: float = 0.3, diff_step: float = 1e-5, chi2_min: float | None = None) -> ValleyInterval:
+                    first: float = 0.3, diff_step: float = 1e-5,
+                    chi2_min: float | None = None) -> ValleyInterval:
     """Profile of coordinate ``target`` of a least-squares fit along a curved valley, cheaply.
 
     ``resid(q) -> weighted residuals`` (a vector of the fit's coordinates ``q``), ``q_best``

@@ -36,7 +36,7 @@ from ..errors import ConvergenceError, InputError, ParameterError
 from ..params import PARAMS
 from . import identify
 from .model_compare import compare_stage2
-from .profile import VALLEY_CORR, profile_interval, valley_interval
+from .profile import E_E_MODEL_REL_ERROR, VALLEY_CORR, profile_interval, valley_interval
 from .results import CurveData, ParamResult
 
 NAMES = ("t_c", "N", "p", "E_e")
@@ -336,6 +336,10 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
             se_t[ie] = half / (best["E_e"] * identify.LN10)
         if vi.improved:
             warnings.append("the profile of E_e found a better optimum than the fit")
+    if "E_e" in free and model_rel_error and E_E_MODEL_REL_ERROR:
+        # a forward model with an error (the FE surrogate): its own error on E_e
+        ie = free.index("E_e")
+        se_t[ie] = math.hypot(se_t[ie], E_E_MODEL_REL_ERROR / identify.LN10)
     # determined combinations
     combos, combo_out = {}, {}
     if "p" in free and "E_e" in free:
@@ -405,6 +409,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
            "n_free": k, "aic": chi2 + 2 * k, "bic": chi2 + k * math.log(n_pts),
            "nfev": int(sum(r[2].nfev for r in runs)), "noise": noise, "error_scale": scale,
            "model_rel_error": model_rel_error,
+           "E_e_model_rel_error": E_E_MODEL_REL_ERROR if model_rel_error else 0.0,
            "stage2_peak_snr": snr2,
            "starts": [{"chisqr": r[0], "q": {n: float(r[2].params[n].value) for n in free}}
                       for r in runs],

@@ -18,6 +18,7 @@ lmfit's covariance scaling does).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,6 +27,7 @@ import lmfit
 
 from ..errors import ParameterError
 
+LN10 = math.log(10.0)
 #: |r(p, E_e)| above which the Stage II/III fit reports ``E_e``'s error from
 #: :func:`valley_interval` instead of the Jacobian's linear marginal (docs/inversion.md)
 VALLEY_CORR = 0.99
@@ -360,3 +362,35 @@ def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
     return ValleyInterval(float(q0[target]), lower_v, upper_v, lo_open, up_open,
                           float(threshold), tuple(map(float, grid)), tuple(map(float, dch)),
                           n_ev, bool(improved), float(grid[i_min]), float(c_fit - c_ref))
+
+
+def e_e_error(resid, q, J, i_e, i_p, corr, se_log, best, x_of_q, *, threshold, chi2,
+              profiled=False, surrogate=False):
+    """``E_e``'s error in the Stage II/III fit (docs/inversion.md, session 7), in the fit's
+    log10 coordinate: ``(profile entry or None, se_log, warnings)``.
+
+    Where ``|r(p, E_e)| > VALLEY_CORR`` and ``E_e`` is not profiled anyway, its interval is
+    :func:`valley_interval`'s (``resid``, ``q``, ``J`` in the fit's ``q`` coordinates, ``i_e``
+    / ``i_p`` their indices, ``x_of_q`` the physical ``E_e`` of a ``q``), and ``se_log`` the
+    interval's half-width in Pa as a relative error (below a better point found by the walk:
+    the larger distance from the value to an end, so that it contains the interval); the
+    Jacobian's error is kept in the entry. With a forward model that has an error
+    (``surrogate``), :data:`E_E_MODEL_REL_ERROR` is added in quadrature."""
+    entry, warnings = None, []
+    if i_p is not None and not profiled and abs(corr[i_p, i_e]) > VALLEY_CORR:
+        cpu0 = time.process_time()
+        vi = valley_interval(resid, q, J, i_e, threshold=threshold, chi2_min=chi2)
+        lo, hi = x_of_q(vi.lower), x_of_q(vi.upper)
+        entry = {"method": "valley", "lower": lo, "upper": hi, "lower_open": vi.lower_open,
+                 "upper_open": vi.upper_open, "n_evals": vi.n_evals,
+                 "jacobian_stderr": best * LN10 * se_log, "improved": vi.improved,
+                 "at_min": x_of_q(vi.q_min), "chi2_drop": vi.chi2_drop,
+                 "cpu_s": time.process_time() - cpu0, "unit": "Pa"}
+        if vi.closed:
+            half = max(hi - best, best - lo) if vi.improved else 0.5 * (hi - lo)
+            se_log = half / (best * LN10)
+        if vi.improved:
+            warnings.append("the profile of E_e found a better optimum than the fit")
+    if surrogate and E_E_MODEL_REL_ERROR:
+        se_log = math.hypot(se_log, E_E_MODEL_REL_ERROR / LN10)
+    return entry, float(se_log), warnings

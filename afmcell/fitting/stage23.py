@@ -25,7 +25,6 @@ surrogate (:func:`surrogate_model`), or, for tests, a closed form. The fit:
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field, replace
 from typing import Callable, Mapping
 
@@ -36,7 +35,7 @@ from ..errors import ConvergenceError, InputError, ParameterError
 from ..params import PARAMS
 from . import identify
 from .model_compare import compare_stage2
-from .profile import E_E_MODEL_REL_ERROR, VALLEY_CORR, profile_interval, valley_interval
+from .profile import E_E_MODEL_REL_ERROR, e_e_error, profile_interval
 from .results import CurveData, ParamResult
 
 NAMES = ("t_c", "N", "p", "E_e")
@@ -316,30 +315,15 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                            "unit": PARAMS[n].unit}
             if pi.improved:
                 warnings.append(f"the profile of {n} found a better optimum than the fit")
-    if "p" in free and "E_e" in free and "E_e" not in profiles and \
-            abs(corr[free.index("p"), free.index("E_e")]) > VALLEY_CORR:
-        # E_e along the curved p-E_e valley: a cheap profile, p re-fitted (docs/inversion.md)
-        ie, cpu0 = free.index("E_e"), time.process_time()
-        vi = valley_interval(lambda z: resid_q(dict(zip(free, z))), qv, J, ie,
-                             threshold=scale, chi2_min=chi2)
-        prof_out["E_e"] = {"method": "valley", "lower": coords["E_e"].x(vi.lower),
-                           "upper": coords["E_e"].x(vi.upper), "lower_open": vi.lower_open,
-                           "upper_open": vi.upper_open, "n_evals": vi.n_evals,
-                           "jacobian_stderr": best["E_e"] * identify.LN10 * se_t[ie],
-                           "improved": vi.improved, "at_min": coords["E_e"].x(vi.q_min),
-                           "chi2_drop": vi.chi2_drop, "cpu_s": time.process_time() - cpu0,
-                           "unit": PARAMS["E_e"].unit}
-        if vi.closed:   # the interval's half-width [Pa], or, below a better point, wide enough
-            lo_e, hi_e = prof_out["E_e"]["lower"], prof_out["E_e"]["upper"]  # to contain it
-            half = (max(hi_e - best["E_e"], best["E_e"] - lo_e) if vi.improved
-                    else 0.5 * (hi_e - lo_e))
-            se_t[ie] = half / (best["E_e"] * identify.LN10)
-        if vi.improved:
-            warnings.append("the profile of E_e found a better optimum than the fit")
-    if "E_e" in free and model_rel_error and E_E_MODEL_REL_ERROR:
-        # a forward model with an error (the FE surrogate): its own error on E_e
+    if "E_e" in free:      # E_e along a curved p-E_e valley; the surrogate's own error on it
         ie = free.index("E_e")
-        se_t[ie] = math.hypot(se_t[ie], E_E_MODEL_REL_ERROR / identify.LN10)
+        entry, se_t[ie], warn = e_e_error(
+            lambda z: resid_q(dict(zip(free, z))), qv, J, ie,
+            free.index("p") if "p" in free else None, corr, se_t[ie], best["E_e"],
+            coords["E_e"].x, threshold=scale, chi2=chi2, profiled="E_e" in profiles,
+            surrogate=bool(model_rel_error))
+        prof_out.update({"E_e": entry} if entry else {})
+        warnings.extend(warn)
     # determined combinations
     combos, combo_out = {}, {}
     if "p" in free and "E_e" in free:

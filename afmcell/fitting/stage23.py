@@ -35,7 +35,7 @@ from ..errors import ConvergenceError, InputError, ParameterError
 from ..params import PARAMS
 from . import identify
 from .model_compare import compare_stage2
-from .profile import profile_interval
+from .profile import E_E_MODEL_REL_ERROR, e_e_error, profile_interval
 from .results import CurveData, ParamResult
 
 NAMES = ("t_c", "N", "p", "E_e")
@@ -315,6 +315,15 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                            "unit": PARAMS[n].unit}
             if pi.improved:
                 warnings.append(f"the profile of {n} found a better optimum than the fit")
+    if "E_e" in free:      # E_e along a curved p-E_e valley; the surrogate's own error on it
+        ie = free.index("E_e")
+        entry, se_t[ie], warn = e_e_error(
+            lambda z: resid_q(dict(zip(free, z))), qv, J, ie,
+            free.index("p") if "p" in free else None, corr, se_t[ie], best["E_e"],
+            coords["E_e"].x, threshold=scale, chi2=chi2, profiled="E_e" in profiles,
+            surrogate=bool(model_rel_error))
+        prof_out.update({"E_e": entry} if entry else {})
+        warnings.extend(warn)
     # determined combinations
     combos, combo_out = {}, {}
     if "p" in free and "E_e" in free:
@@ -384,6 +393,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
            "n_free": k, "aic": chi2 + 2 * k, "bic": chi2 + k * math.log(n_pts),
            "nfev": int(sum(r[2].nfev for r in runs)), "noise": noise, "error_scale": scale,
            "model_rel_error": model_rel_error,
+           "E_e_model_rel_error": E_E_MODEL_REL_ERROR if model_rel_error else 0.0,
            "stage2_peak_snr": snr2,
            "starts": [{"chisqr": r[0], "q": {n: float(r[2].params[n].value) for n in free}}
                       for r in runs],

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..errors import AfmcellError, ConvergenceError, ParameterError
 from ..params import K_B
+from ..physics.shell import vella_ratio_scalar
 from .surrogate import Axis, Reduction, Surrogate
 
 FE_SETTINGS = {"geometry": "sphere", "mesh": "coarse", "steps": 40, "solver": "auto",
@@ -304,23 +305,13 @@ class EnvelopeReduction(Reduction):
 
 def vella_stiffness_scalar(p: float, E: float, t: float, R: float, nu: float) -> float:
     """:func:`afmcell.physics.shell.vella_stiffness` for one point, in scalar arithmetic
-    (the same stable form: ``k = k0 (pi/2) tau / h(1/tau^2 - 1)``, the series near
-    ``tau = 1``, ``artanh`` by ``log1p``); a fit calls it once per forward evaluation."""
+    (``k0`` times :func:`~afmcell.physics.shell.vella_ratio_scalar`, the same stable form);
+    a fit calls it once per forward evaluation."""
     if not (E > 0 and t > 0 and R > 0) or p < 0:
         raise ParameterError("vella stiffness needs E, t, R > 0 and p >= 0")
     k0 = 4.0 * E * t * t / (R * math.sqrt(3.0 * (1.0 - nu * nu)))
     tau = p * R * R / (4.0 * E * t * t / math.sqrt(12.0 * (1.0 - nu * nu)))
-    if tau <= 0:
-        return k0
-    x = (1.0 - tau) * (1.0 + tau) / (tau * tau)
-    if abs(x) < 1e-3:
-        h = 1.0 - x / 3.0 + x * x / 5.0 - x ** 3 / 7.0 + x ** 4 / 9.0
-    elif x > 0:
-        h = math.atan(math.sqrt(x)) / math.sqrt(x)
-    else:
-        y = math.sqrt((tau - 1.0) * (tau + 1.0)) / tau
-        h = 0.5 * (math.log1p(y) - math.log((1.0 / (tau * tau)) / (1.0 + y))) / y
-    return k0 * 0.5 * math.pi * tau / h
+    return k0 * vella_ratio_scalar(tau)
 
 
 class EnvelopeStrainReduction(Reduction):

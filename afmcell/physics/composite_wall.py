@@ -30,6 +30,7 @@ import math
 import numpy as np
 
 from ..errors import ParameterError
+from .shell import vella_ratio_scalar
 
 
 def two_layer_plate(E_e, t_e, nu_e, E_c, t_c, nu_c) -> tuple[float, float]:
@@ -72,22 +73,6 @@ def reissner_bending_fraction(x) -> np.ndarray:
     with np.errstate(divide="ignore"):
         lx = np.log(np.maximum(x, 1e-300))
     return np.clip(np.interp(lx, u, phi, left=0.0, right=1.0), 0.0, 1.0)
-
-
-def vella_ratio_scalar(tau: float) -> float:
-    """:func:`~afmcell.physics.shell.vella_ratio` for one ``tau`` (the same stable branches,
-    without numpy's per-call cost): ``k/k0 = (pi/2) tau / h(1/tau^2 - 1)``."""
-    if not tau > 0:
-        return 1.0
-    x = (1.0 - tau) * (1.0 + tau) / (tau * tau)
-    if abs(x) < 1e-3:
-        h = 1.0 - x / 3.0 + x * x / 5.0 - x ** 3 / 7.0 + x ** 4 / 9.0
-    elif x > 0:
-        h = math.atan(math.sqrt(x)) / math.sqrt(x)
-    else:
-        y = math.sqrt((tau - 1.0) * (tau + 1.0)) / tau
-        h = 0.5 * (math.log1p(y) - math.log((1.0 / tau ** 2) / (1.0 + y))) / y
-    return 0.5 * math.pi * tau / h
 
 
 def wall_stiffening(p, R, E_e, t_e, nu_e, E_c, t_c, nu_c, hole_radius: float = 0.0) -> dict:

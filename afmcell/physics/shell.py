@@ -21,6 +21,8 @@ All arguments SI (E, p in Pa; t, R, r in m); stiffnesses in N/m; functions accep
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..errors import ParameterError
@@ -140,3 +142,19 @@ def membrane_inflation_limit(E, nu, t, R):
     mu = np.asarray(E) / (2.0 * (1.0 + np.asarray(nu)))
     peak = 2.0 * (7.0 ** (-1.0 / 6.0) - 7.0 ** (-7.0 / 6.0))
     return peak * mu * np.asarray(t) / np.asarray(R)
+
+
+def vella_ratio_scalar(tau: float) -> float:
+    """:func:`~afmcell.physics.shell.vella_ratio` for one ``tau`` (the same stable branches,
+    without numpy's per-call cost): ``k/k0 = (pi/2) tau / h(1/tau^2 - 1)``."""
+    if not tau > 0:
+        return 1.0
+    x = (1.0 - tau) * (1.0 + tau) / (tau * tau)
+    if abs(x) < 1e-3:
+        h = 1.0 - x / 3.0 + x * x / 5.0 - x ** 3 / 7.0 + x ** 4 / 9.0
+    elif x > 0:
+        h = math.atan(math.sqrt(x)) / math.sqrt(x)
+    else:
+        y = math.sqrt((tau - 1.0) * (tau + 1.0)) / tau
+        h = 0.5 * (math.log1p(y) - math.log((1.0 / tau ** 2) / (1.0 + y))) / y
+    return 0.5 * math.pi * tau / h

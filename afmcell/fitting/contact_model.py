@@ -33,6 +33,7 @@ import numpy as np
 
 from ..errors import AfmcellError, ParameterError
 from ..physics.forward import SeriesCapsuleEnvelope
+from .profile import crossing
 
 EPS_REF = 0.4   # strain at which the gel model's E_c = |sigma_c|/eps_c is taken (as synth does)
 
@@ -275,21 +276,9 @@ def _profile(prob, q_best, chi_min, step, max_steps=40, target=4.0, reach=None, 
 
 
 def _crossing(pts, side, level):
-    """Where the profile crosses ``level`` on one side of its minimum (None: never),
-    interpolated linearly in ``sqrt(Delta chi^2)``, which is linear in ``x`` (exact) for a
-    quadratic profile."""
-    xs = np.array([p[0] for p in pts])
-    ys = np.array([p[1] for p in pts])
-    i0 = int(np.argmin(ys))
-    rng_ = range(i0, -1, -1) if side < 0 else range(i0, len(xs))
-    prev = i0
-    for i in rng_:
-        if ys[i] >= level:
-            a, b = math.sqrt(max(ys[prev], 0.0)), math.sqrt(max(ys[i], 0.0))
-            f = (math.sqrt(level) - a) / (b - a) if b != a else 0.0
-            return float(xs[prev] + f * (xs[i] - xs[prev]))
-        prev = i
-    return None
+    """Where the profile ``pts`` ((x_c, Delta chi^2), sorted) crosses ``level`` on one side of
+    its minimum (None: never): :func:`afmcell.fitting.profile.crossing`."""
+    return crossing([p[0] for p in pts], [p[1] for p in pts], side, level)
 
 
 def _fit_window(family, xw, Fw, noise, x3, k3, spring_constant):

@@ -26,8 +26,7 @@ import numpy as np
 import lmfit
 
 from ..errors import ParameterError
-
-LN10 = math.log(10.0)
+from .identify import LN10, covariance_from_jacobian
 #: |r(p, E_e)| above which the Stage II/III fit reports ``E_e``'s error from
 #: :func:`valley_interval` instead of the Jacobian's linear marginal (docs/inversion.md)
 VALLEY_CORR = 0.99
@@ -211,6 +210,23 @@ def profile_all(fit, names=None, *, result=None, **kw) -> dict:
     return {n: profile_interval(fit, n, result=result, **kw) for n in names}
 
 
+def crossing(xs, dchi2, side, level):
+    """Where a profile ``(xs, dchi2)`` (sorted in ``xs``) first crosses ``level`` on one side
+    (``side`` -1 or +1) of its lowest point, interpolated linearly in ``sqrt(Delta chi^2)``,
+    which is linear in ``x`` (exact) for a quadratic profile; ``None`` if it never does."""
+    xs = np.asarray(xs, dtype=float)
+    ys = np.asarray(dchi2, dtype=float)
+    i0 = int(np.argmin(ys))
+    prev = i0
+    for i in (range(i0, -1, -1) if side < 0 else range(i0, xs.size)):
+        if ys[i] >= level:
+            a, b = math.sqrt(max(ys[prev], 0.0)), math.sqrt(max(ys[i], 0.0))
+            f = (math.sqrt(level) - a) / (b - a) if b != a else 0.0
+            return float(xs[prev] + f * (xs[i] - xs[prev]))
+        prev = i
+    return None
+
+
 @dataclass(frozen=True)
 class ValleyInterval:
     """A profile interval of one coordinate along a curved valley (:func:`valley_interval`),
@@ -285,7 +301,6 @@ def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
     c_fit = float(r_fit @ r_fit)
     c0 = min(float(chi2_min), c_fit) if chi2_min is not None else c_fit
     if step is None:
-        from .identify import covariance_from_jacobian
         step = first * math.sqrt(max(covariance_from_jacobian(J)[target, target], 0.0))
     span_t = hi[target] - lo[target]
     step = float(np.clip(step, 1e-6 * span_t, 0.25 * span_t))
@@ -342,22 +357,10 @@ def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
     dch = np.maximum(chis - c_ref, 0.0)
 
     # the crossings, from the lowest point outwards
-    lower_v, lo_open = float(grid[0]), True
-    for j in range(i_min - 1, -1, -1):
-        if dch[j] >= threshold:
-            a, b = math.sqrt(dch[j + 1]), math.sqrt(dch[j])
-            lower_v = float(grid[j + 1] + (math.sqrt(threshold) - a) / (b - a)
-                            * (grid[j] - grid[j + 1]))
-            lo_open = False
-            break
-    upper_v, up_open = float(grid[-1]), True
-    for j in range(i_min + 1, grid.size):
-        if dch[j] >= threshold:
-            a, b = math.sqrt(dch[j - 1]), math.sqrt(dch[j])
-            upper_v = float(grid[j - 1] + (math.sqrt(threshold) - a) / (b - a)
-                            * (grid[j] - grid[j - 1]))
-            up_open = False
-            break
+    lower_v, upper_v = crossing(grid, dch, -1, threshold), crossing(grid, dch, 1, threshold)
+    lo_open, up_open = lower_v is None, upper_v is None
+    lower_v = float(grid[0]) if lo_open else lower_v
+    upper_v = float(grid[-1]) if up_open else upper_v
     improved = c_ref < c_fit - 1e-6 * max(1.0, abs(c_fit)) - 1e-3 * threshold
     return ValleyInterval(float(q0[target]), lower_v, upper_v, lo_open, up_open,
                           float(threshold), tuple(map(float, grid)), tuple(map(float, dch)),

@@ -322,7 +322,8 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
             free.index("p") if "p" in free else None, corr, se_t[ie], best["E_e"],
             coords["E_e"].x, threshold=scale, chi2=chi2, profiled="E_e" in profiles,
             surrogate=bool(model_rel_error))
-        prof_out.update({"E_e": entry} if entry else {})
+        if entry:
+            prof_out["E_e"] = entry
         warnings.extend(warn)
     # determined combinations
     combos, combo_out = {}, {}

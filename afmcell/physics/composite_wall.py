@@ -99,8 +99,8 @@ def _gel_moduli_exact(N, c0, gel) -> tuple[float, float]:
     """``E_c`` [Pa] and ``nu_c`` of the free-swollen gel, from its free-swelling stretch."""
     from .gel import _dpi
     from .gel_equilibrium import free_swelling, small_strain_modulus
-    l0 = float(free_swelling(c0, gel.with_(N=N)).lambda0[0])
     g = gel.with_(N=N)
+    l0 = float(free_swelling(c0, g).lambda0[0])
     J0 = l0 ** 3
     D = g.n / l0 ** 6 - float(_dpi(J0, J0 - 1.0, g.chi, g.a, c0 * g.v_w))
     return float(small_strain_modulus(l0, c0, g)), 0.5 * (1.0 - g.n / (l0 ** 4 * D))

@@ -68,3 +68,29 @@ def test_check_draws_held_out_points_in_a_range(tmp_path, capsys):
         assert run_guarded(cli, ["surrogate", "check", str(out), "--n-points", "2", *bad]) != 0
         err = capsys.readouterr().err
         assert msg in err and "Traceback" not in err, err
+
+
+def test_check_min_force_leaves_out_unresolvable_forces(tmp_path, capsys):
+    """--min-force FORCE checks only the depths where the fresh run's force reaches FORCE:
+    the worst error there is at most the unfloored one, a floor above every force leaves no
+    depth to check (the stage is not counted, and the check does not pass), the JSON carries
+    the floor in N, and a floor without a unit is a one-line error."""
+    out = tmp_path / "t.npz"
+    assert run_guarded(cli, ["surrogate", "build", "--forward", "test-closed-form", "-o", str(out),
+                             "--nodes", "4", "--json"]) == 0
+    capsys.readouterr()
+    reps = {}
+    for floor in ("0pN", "100pN", "1kN"):
+        assert run_guarded(cli, ["surrogate", "check", str(out), "--n-points", "8", "--json",
+                                 "--min-force", floor]) == 0
+        reps[floor] = json.loads(capsys.readouterr().out)
+    low = reps["100pN"]
+    assert low["min_force"] == pytest.approx(1e-10) and low["min_force_unit"] == "N"
+    for s in ("II", "III"):
+        assert 0 < low["stages"][s]["n_points"] < reps["0pN"]["stages"][s]["n_points"]
+        assert low["stages"][s]["worst"] <= reps["0pN"]["stages"][s]["worst"]
+        assert reps["1kN"]["stages"][s]["n_points"] == 0
+    assert not reps["1kN"]["passes"]
+    assert run_guarded(cli, ["surrogate", "check", str(out), "--min-force", "1"]) != 0
+    err = capsys.readouterr().err
+    assert "no unit" in err and "Traceback" not in err

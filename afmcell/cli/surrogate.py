@@ -6,7 +6,7 @@ import sys
 
 import click
 
-from ._common import echo_json
+from ._common import Quantity, echo_json
 
 
 def _progress(done: int, total: int) -> None:
@@ -119,12 +119,16 @@ def _cached(fm, cache_dir):
                    "coordinates, e.g. Nv=3e-5:3e-4 for N 1e24-1e25 m^-3 with v_w 3e-29); "
                    "repeatable")
 @click.option("--strict", is_flag=True, help="exit 1 when a stage exceeds --tolerance")
+@click.option("--min-force", "min_force", type=Quantity("N", nonnegative=True), default="0pN",
+              show_default=True,
+              help="check only where the fresh run's force is at least this (e.g. 1pN: "
+                   "below it a gel's soft start is under any AFM noise)")
 @click.option("--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
               help="keep each FE run's curve here and reuse it (the held-out runs of a "
                    "repeated check)")
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON on stdout")
 def check(table, n_points, seed, method, tolerance, workers, scheduler, envelope, ranges,
-          strict, cache_dir, as_json):
+          strict, min_force, cache_dir, as_json):
     """Error of TABLE against fresh forward runs at held-out points, per stage."""
     from ..errors import AfmcellError
     box = _parse_ranges(ranges)
@@ -146,15 +150,17 @@ def check(table, n_points, seed, method, tolerance, workers, scheduler, envelope
         sur.meta["sha256"] = f"{sur.capsule.meta['sha256']}+{env.meta['sha256']}"
         fm = get_forward_model("fe")
     rep = check_table(sur, _cached(fm, cache_dir), n_points, seed, workers=workers,
-                      scheduler=scheduler, ranges=box or None)
+                      scheduler=scheduler, ranges=box or None,
+                      min_force=min_force)
     ok = rep.passes(tolerance)
     if as_json:
         echo_json({**rep.to_dict(), "table": str(table), "forward": fm.name,
                    "ranges": {k: list(v) for k, v in box.items()},
                    "sha256": sur.meta["sha256"], "tolerance": tolerance, "passes": ok})
     else:
+        floor = f", forces from {1e12 * rep.min_force:g} pN" if rep.min_force else ""
         click.echo(f"{table}: {fm.name}, {sur.method}, {rep.n_points} held-out points "
-                   f"(seed {seed}, {rep.n_failed} forward failures)")
+                   f"(seed {seed}, {rep.n_failed} forward failures{floor})")
         click.echo(f"{'stage':<8}{'median':>12}{'worst':>12}")
         for s, v in rep.stages.items():
             med = "-" if v["median"] is None else f"{100 * v['median']:.4f} %"

@@ -350,6 +350,7 @@ class CheckReport:
     forward_time_per_curve_s: float
     worst_point: dict
     n_failed: int = 0
+    min_force: float = 0.0   # N: depths where the reference force is below it are not checked
 
     def passes(self, tol: float = 0.02) -> bool:
         return all(s["worst"] is not None and s["worst"] < tol for s in self.stages.values())
@@ -358,7 +359,8 @@ class CheckReport:
         return {"n_points": self.n_points, "seed": self.seed, "method": self.method,
                 "stages": self.stages, "eval_time_per_curve_s": self.eval_time_per_curve_s,
                 "forward_time_per_curve_s": self.forward_time_per_curve_s,
-                "worst_point": self.worst_point, "n_failed": self.n_failed}
+                "worst_point": self.worst_point, "n_failed": self.n_failed,
+                "min_force": self.min_force, "min_force_unit": "N"}
 
 
 def _forward_chunk(jobs, *, forward):
@@ -375,7 +377,7 @@ def _forward_chunk(jobs, *, forward):
 
 def check(sur, forward: Callable, n_points: int = 50, seed: int | None = 0, *,
           depths: str = "midpoints", workers: int = 1, scheduler: str | None = None,
-          ranges: Mapping | None = None) -> CheckReport:
+          ranges: Mapping | None = None, min_force: float = 0.0) -> CheckReport:
     """Median and worst relative force error per stage at ``n_points`` random points.
 
     ``sur`` is a :class:`Surrogate` or a
@@ -385,6 +387,9 @@ def check(sur, forward: Callable, n_points: int = 50, seed: int | None = 0, *,
     points. ``depths="midpoints"`` checks between the depth nodes (so the depth interpolation
     is included), ``"nodes"`` on them. ``ranges`` (``{axis: (lo, hi)}`` in the table's
     coordinates; a :class:`Surrogate` only) draws the points in a part of the box.
+    ``min_force`` (N) leaves out the depths where the forward model's force is below it (the
+    soft start of a gel, at forces no AFM resolves); a stage with no depth left at a point
+    is not counted there.
     """
     pts = sur.random_params(n_points, seed, ranges) if ranges else sur.random_params(n_points, seed)
     grids = [sur.check_depths(p, depths) for p in pts]
@@ -406,7 +411,7 @@ def check(sur, forward: Callable, n_points: int = 50, seed: int | None = 0, *,
         t_eval.append(time.perf_counter() - t0)
         rel = np.abs(f_sur - f_true) / np.maximum(np.abs(f_true), 1e-300)
         for s, (lo, hi) in sur.stages.items():
-            sel = (u_check >= lo) & (u_check <= hi)
+            sel = (u_check >= lo) & (u_check <= hi) & (np.abs(f_true) >= min_force)
             if sel.any():
                 e = float(rel[sel].max())
                 per_stage[s].append(e)
@@ -419,4 +424,5 @@ def check(sur, forward: Callable, n_points: int = 50, seed: int | None = 0, *,
     return CheckReport(n_points, seed, sur.method, stages,
                        float(np.median(t_eval)) if t_eval else float("nan"),
                        float(np.median(t_fwd)) if t_fwd else float("nan"),
-                       {"stage": worst[1], "error": worst[0], "params": worst[2]}, n_failed)
+                       {"stage": worst[1], "error": worst[0], "params": worst[2]}, n_failed,
+                       float(min_force))

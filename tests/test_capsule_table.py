@@ -51,7 +51,10 @@ def test_capsule_table_is_shipped_with_its_metadata():
     assert np.allclose(10 ** np.asarray(cap.axes[0].points) / vw,
                        [1e22, 1e23, 3.33e23, 1e24, 1e25, 1e26, 1e27], rtol=2e-3)
     assert cap.axes[0].interp == "cubic-left"
-    assert m["build"]["n_points"] == 7 * 5 * 4
+    assert m["build"]["n_points"] == 7 * 5 * 7
+    # R_t/t_c: 7 log-spaced nodes, t_c 600, 397, 262, 172, 114, 75, 50 nm (session 8)
+    assert np.allclose(20e-9 / 10 ** np.asarray(cap.axes[2].nodes_t()),
+                       [600e-9, 397e-9, 262e-9, 172e-9, 114e-9, 75.4e-9, 50e-9], rtol=3e-3)
     # the table is what `afmcell surrogate build --forward fe-capsule-t1` tabulates
     from afmcell.fitting.surrogate_store import get_forward_model
     fm = get_forward_model("fe-capsule-t1")
@@ -143,13 +146,17 @@ def test_reduction_round_trip_and_film_depth_scale():
     assert red.reduce(thin)[2] == pytest.approx(50e-9 - 4e-9)
 
 
-#: measured at three more held-out points (-m slow), from v = 0.2: 1.3-3.5 % (the soft start
-#: below v = 0.2 of the softest gels, N ~ 2e22-3e22 at forces under 0.1 pN, reaches 4-18 %);
-#: two more at N = 3e24 (session 5): 1.5 and 1.7 %
-TABLE_TOL_DEEP = 0.04
+#: measured at the held-out points of test_table_matches_fresh_fe_slow with the 7-node
+#: R_t/t_c table (session 8), from v = 0.2 where the force reaches 1 pN: 0.9-1.9 % (the
+#: 4-node table: 1.5-2.0 %); below 1 pN (N ~ 2e22-3e22, under 0.1 pN) up to 4.2 %, where
+#: the FE itself repeats to only ~8 % (docs/surrogate.md, session 8)
+TABLE_TOL_DEEP = 0.025
+TABLE_TOL_SUB_PN = 0.05
 
 
-def _table_error(Nv, cv, rt, R=None, v_min=0.05):
+def _table_error(Nv, cv, rt, R=None, v_min=0.05, min_force=0.0):
+    """Worst relative error of the shipped table against a fresh FE run, from ``v_min`` and
+    where the FE force is at least ``min_force`` (None if no depth is left)."""
     cap = load_capsule_table()
     p = cap.reduction.expand({"Nv": Nv, "cv": cv, "rt": rt}, cap.base_params)
     if R is not None:
@@ -158,13 +165,24 @@ def _table_error(Nv, cv, rt, R=None, v_min=0.05):
     sel = v >= v_min
     d = d[sel]
     f_fe = _fe(p, d)
-    return float(np.max(np.abs(cap.force(p, d) / f_fe - 1)))
+    keep = f_fe >= min_force
+    if not keep.any():
+        return None
+    return float(np.max(np.abs(cap.force(p, d[keep]) / f_fe[keep] - 1)))
 
 
 def test_table_matches_fresh_fe_at_a_held_out_point():
     # between the nodes of all three axes (Nv nodes 1e22, 1e23, 3.3e23, 1e24, 1e25 m^-3 x v_w; cv
     # 1.1 decades apart; rt 0.36 decades): N = 1.8e23, c0 v_w = 4e-4, t_c = 150 nm
     assert _table_error(5.5e-6, 4e-4, 20.0 / 150.0) < TABLE_TOL
+
+
+def test_table_between_r_t_nodes_at_a_dense_capsule():
+    """The 7-node R_t/t_c axis (session 8): N = 8.8e25, c0 = 1.6e24 m^-3, t_c = 169 nm, where
+    the 4-node table was 4.8 % off the FE from v = 0.05 (1.45 % from 0.2) and the 7-node
+    table 1.7 % (0.55 %): from v = 0.05 the capsule there carries 10-4800 pN."""
+    vw = 3e-29
+    assert _table_error(8.8e25 * vw, 1.6e24 * vw, 20.0 / 169.0) < 0.025
 
 
 @pytest.mark.slow
@@ -174,7 +192,11 @@ def test_table_matches_fresh_fe_at_a_held_out_point():
                                       # 1.5 % and 1.7 % from v = 0.2), 28 mM and Milli-Q-like
                                       (9e-5, 5e-4, 0.1), (9e-5, 1e-5, 0.07)])
 def test_table_matches_fresh_fe_slow(Nv, cv, rt):
-    assert _table_error(Nv, cv, rt, v_min=0.2) < TABLE_TOL_DEEP
+    resolved = _table_error(Nv, cv, rt, v_min=0.2, min_force=1e-12)
+    if resolved is None:                     # the whole run under 1 pN: the soft gels
+        assert _table_error(Nv, cv, rt, v_min=0.2) < TABLE_TOL_SUB_PN
+    else:
+        assert resolved < TABLE_TOL_DEEP
 
 
 @pytest.mark.slow
@@ -288,3 +310,4 @@ def test_wall_coupling_leaves_the_composition_below_1e25(path):
     _, old = _bench(path, False)
     assert abs(new["II"]["median"] - old["II"]["median"]) < 2e-3, (new, old)
     assert new["III"]["median"] < old["III"]["median"] + 2e-3, (new, old)
+

@@ -297,7 +297,8 @@ def _fe_table(name, description, settings, reduction, axes, u, base, stage) -> F
 #: the shipped Stage II table (afmcell/data/capsule_fe_t1.npz): Table 1 tip, the capsule on a
 #: Table 1-sized sphere whose envelope is made rigid (E_e = 100 GPa: under 10 nN it deflects
 #: by 0.02 nm) and unpressurised; a run that stalls is redone with rezoning every 40 nm, then
-#: on the 8 nm capsule mesh (1 of the first 55 points stalled: N = 1e24 m^-3 in 86 mM at 262 nm)
+#: on the 8 nm capsule mesh (1 of the first 55 points stalled: N = 1e24 m^-3 in 86 mM at 262 nm).
+#: Session 8 rebuilt it with 7 R_t/t_c nodes (245 runs, 24 min on 2 workers; docs/surrogate.md)
 CAPSULE_T1_SETTINGS = {"geometry": "sphere", "mesh": "coarse", "steps": 40, "solver": "auto",
                        "wall_limit": 600.0,
                        "retry": [{"rezone_every": 4e-8}, {"mesh": "default"}]}
@@ -315,7 +316,7 @@ def _fe_capsule_t1() -> ForwardModel:
     # leave the table below 1e25 bit-identical to the 5-row table's (docs/surrogate.md)
     axes = (Axis.graded("Nv", [3e-7, 3e-6, 1e-5, 3e-5, 3e-4, 3e-3, 3e-2], "log", "cubic-left"),
             Axis("cv", 1e-6, 1.8e-2, 5, "log"),
-            Axis("rt", 20e-9 / 600e-9, 20e-9 / 50e-9, 4, "log"))
+            Axis("rt", 20e-9 / 600e-9, 20e-9 / 50e-9, 7, "log"))
     u = Axis.graded("v", np.concatenate([np.geomspace(0.025, 0.2, 6)[:-1],
                                          np.linspace(0.2, 0.99, 30)]), "log")
     return _fe_table("fe-capsule-t1", "Stage II table at Table 1's tip: the capsule on a "

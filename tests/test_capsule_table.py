@@ -311,3 +311,36 @@ def test_wall_coupling_leaves_the_composition_below_1e25(path):
     assert abs(new["II"]["median"] - old["II"]["median"]) < 2e-3, (new, old)
     assert new["III"]["median"] < old["III"]["median"] + 2e-3, (new, old)
 
+
+def test_capsule_scale_error_is_the_measured_systematic_error():
+    """cell_model.CAPSULE_SCALE_ERROR, the prior the fit marginalises the capsule table's
+    force scale with, is the rms over the stored full FE runs of each run's signed median
+    Stage II error (forces above 5 pN): 1.40 % on the 81 runs with the 7-node table. A table
+    or composition that moved it by a quarter fails here; and the scale acts on the force."""
+    from afmcell.fitting.cell_model import CAPSULE_SCALE_ERROR, run_params
+    from afmcell.fitting.synth_fe import load_runs
+    paths = [*LOW_N_RUNS, N26_RUNS, N25_27_RUNS]
+    if not all(p.exists() for p in paths):
+        pytest.skip("stored FE runs not present")
+    med = []
+    for path in paths:
+        for cell_, run in load_runs(path).values():
+            if isinstance(run, str):
+                continue
+            sp = run["spec"]
+            d, f = np.asarray(run["depth"]), np.asarray(run["force"])
+            on = np.nonzero(np.asarray(run["film_force"]) > 0)[0]
+            sel = (d < (d[on[0]] if on.size else np.inf) - 3e-9) & (f > 5e-12)
+            if sel.sum() < 3:
+                continue
+            m = CellModel(c0=float(sp["c0"]), R_t=float(sp["R_t"]),
+                          half_angle=float(sp["half_angle"]))
+            med.append(float(np.median(m(run_params(cell_, sp), d)[sel] / f[sel] - 1)))
+    rms = math.sqrt(np.mean(np.square(med)))
+    assert len(med) == 81
+    assert abs(rms / CAPSULE_SCALE_ERROR - 1) < 0.25, rms
+    m = CellModel(c0=MEDIA["cacl2"].c0, R_t=20e-9, half_angle=HALF)
+    prm = {"t_c": 300e-9, "N": 3e24, "p": 8e4, "E_e": 1.15e8, "R": 350e-9}
+    _, F1, _ = m.capsule_curve(prm)
+    _, F2, _ = m.capsule_curve({**prm, "capsule_scale": 1.05})
+    assert np.allclose(F2, 1.05 * F1, rtol=1e-12)

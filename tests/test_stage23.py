@@ -442,3 +442,34 @@ def test_a_bound_hitter_already_not_determined_still_blocks_its_partner():
     out = _bounds(params(best, "p"), best, {}, {}, model)
     assert out["E_e"].status == "fitted"
     assert out["t_c"].status == out["N"].status == "fitted"
+
+
+def test_systematic_scale_is_marginalised_in_closed_form():
+    """A model ``s A g(d) + k d`` with a relative scale ``s`` known to ``sigma``: the marginal
+    variance of ``A`` is its noise variance plus ``(A sigma)^2`` (``s`` and ``A`` enter as a
+    product), ``k``'s is unchanged where ``g`` is orthogonal to it, and the data leave ``s``
+    its prior width; without ``systematic`` the covariance is the Jacobian's."""
+    from afmcell.fitting import identify
+    from afmcell.fitting.stage23 import _marginal_covariance
+    d = np.linspace(0.0, 1.0, 60)
+    g = d ** 2
+    noise, A, k, sigma = 0.05, 2.0, 0.7, 0.03
+
+    def resid_q(q, extra=None):
+        s = (extra or {}).get("capsule_scale", 1.0)
+        return (A * g + k * d - (s * q["A"] * g + q["k"] * d)) / noise
+
+    qv = np.array([A, k])
+    J = identify.jacobian(lambda z: resid_q(dict(zip(["A", "k"], z))), qv, rel_step=1e-6)
+    cov0 = identify.covariance_from_jacobian(J)
+    cov, rep = _marginal_covariance(J, resid_q, qv, ["A", "k"], {"capsule_scale": sigma})
+    # closed form: the information of (A, k) less the prior-weighted scale direction
+    G = np.column_stack([g, d]) / noise
+    M = G.T @ G
+    u = (A * g / noise) @ G
+    expect = np.linalg.inv(M - np.outer(u, u) / (1 / sigma ** 2 + (A * g / noise) @ (A * g / noise)))
+    assert np.allclose(cov, expect, rtol=1e-5)
+    assert cov[0, 0] > cov0[0, 0] + 0.9 * (A * sigma) ** 2
+    assert rep["capsule_scale"]["posterior_sigma"] == pytest.approx(sigma, rel=1e-6)
+    same, rep0 = _marginal_covariance(J, resid_q, qv, ["A", "k"], None)
+    assert np.array_equal(same, cov0) and rep0 == {}

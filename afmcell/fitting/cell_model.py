@@ -58,6 +58,12 @@ CAPSULE_TABLE = "capsule_fe_t1.npz"
 #: FE runs the two tables in series put the II -> III onset later than the FE by
 #: 0.206 t_c s + 0.38 nm (s = p R/(E_e t_e), rms 0.46 nm about it); the cell model removes it
 THIN_S, THIN_0 = 0.206, 0.38e-9
+#: the capsule table's systematic force error in the composed cell model, as a relative scale
+#: of its force: the rms over the 81 stored full capsule-on-envelope FE runs (tests/data,
+#: sample_curves) of each run's signed median Stage II error where the force exceeds 5 pN
+#: (1.40 %, docs/inversion.md session 8). The fit marginalises the scale with this prior
+#: (stage23 ``systematic``), so that N and t_c carry it instead of reading it as information.
+CAPSULE_SCALE_ERROR = 0.014
 CAPSULE_FORWARD = "fe-capsule-t1"
 
 
@@ -148,7 +154,9 @@ class CellModel:
 
     def capsule_curve(self, params: Mapping):
         """The capsule's (depth, force) from the FE table, and its largest depth
-        ``t_c - h_f`` (the tip meets the envelope through the film)."""
+        ``t_c - h_f`` (the tip meets the envelope through the film). ``params["capsule_scale"]``
+        (default 1) multiplies the table's force: the fit's handle on the table's systematic
+        error (:data:`CAPSULE_SCALE_ERROR`)."""
         p = {**self.base, **params}
         try:
             coords, _, ds = self.capsule.reduction.reduce(p)
@@ -162,6 +170,9 @@ class CellModel:
         F = self._memo_cap.get((*coords.values(), fs, ds),
                                lambda: np.asarray(self.capsule.force(p, self._v_unit * ds),
                                                   dtype=float))
+        scale = float(p.get("capsule_scale", 1.0))
+        if scale != 1.0:       # the table's force scale as a nuisance (CAPSULE_SCALE_ERROR)
+            F = F * scale
         # turgor stretches the envelope and thins the capsule bonded on it: the full FE's
         # II -> III onset comes earlier by THIN_S t_c s + THIN_0 (s = p R/(E_e t_e))
         s_t = (float(p.get("p", 0.0)) * float(p.get("R", 0.0))

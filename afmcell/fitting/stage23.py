@@ -154,7 +154,8 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                 max_nfev: int = 400, model_name: str = "gel",
                 model_rel_error: float = 0.0, contact: Mapping | None = None,
                 onset: float | None = None, noise_scale=None,
-                double_layer_free: Mapping | None = None) -> Stage23Result:
+                double_layer_free: Mapping | None = None,
+                systematic: Mapping | None = None) -> Stage23Result:
     """Fit Stages II/III; see the module docstring. ``depth`` [m] from first contact with the
     capsule surface, ``force`` [N] (baseline removed), ``noise`` [N] per point; ``profile``:
     ``True`` (every free parameter) or an iterable of names to profile; ``model_rel_error``:
@@ -177,7 +178,12 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     at contact) fitted in ``[0, A_max]``: for a curve whose Stage I was not segmented because
     its tail merges with Stage II (a long Debye length and a stiff capsule), where a double
     layer left out would be read as capsule. Its amplitude and error are in
-    ``models[model_name]["double_layer_joint"]``."""
+    ``models[model_name]["double_layer_joint"]``. ``systematic``: ``{name: sigma}``, model
+    parameters that are relative scales (1 as fitted) with a known systematic error ``sigma``
+    (e.g. the capsule table's ``capsule_scale``, cell_model.CAPSULE_SCALE_ERROR): each is
+    marginalised as a nuisance with a Gaussian prior of width ``sigma`` about 1 (the
+    Jacobian augmented by its column and prior row), so the errors of the others carry it;
+    the optimum is not moved."""
     d = np.asarray(depth, dtype=float)
     f = np.asarray(force, dtype=float)
     if d.shape != f.shape or d.size < 8:
@@ -226,10 +232,11 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         out.update({n: coords[n].x(qvals[n]) for n in free})
         return out
 
-    def resid_q(qvals) -> np.ndarray:
+    def resid_q(qvals, extra: Mapping | None = None) -> np.ndarray:
         try:
             with np.errstate(all="ignore"):
-                m = np.asarray(total(physical(qvals), d), dtype=float) + dl
+                prm = physical(qvals) if not extra else {**physical(qvals), **extra}
+                m = np.asarray(total(prm, d), dtype=float) + dl
         except (ParameterError, ConvergenceError):      # outside the table, a failed run
             return np.full(d.size + (sig_c is not None), BAD_RESIDUAL)
         # the forward model's own (measured) relative error, in quadrature with the noise
@@ -284,7 +291,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     J = identify.jacobian(lambda z: resid_q(dict(zip(free, z))), qv, rel_step=1e-5,
                           lower=np.zeros(k), upper=np.ones(k))
     span = np.array([coords[n].span for n in free])
-    cov_q = identify.covariance_from_jacobian(J)
+    cov_q, sys_out = _marginal_covariance(J, resid_q, qv, free, systematic)
     scale = 1.0
     if redchi > 1.5:
         scale = redchi
@@ -395,6 +402,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
            "nfev": int(sum(r[2].nfev for r in runs)), "noise": noise, "error_scale": scale,
            "model_rel_error": model_rel_error,
            "E_e_model_rel_error": E_E_MODEL_REL_ERROR if model_rel_error else 0.0,
+           "systematic": sys_out,
            "stage2_peak_snr": snr2,
            "starts": [{"chisqr": r[0], "q": {n: float(r[2].params[n].value) for n in free}}
                       for r in runs],
@@ -427,6 +435,32 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
             model(best, dd), dtype=float), double_layer=dl_all, other=other,
             n_gel_stage2=len([n for n in ("t_c", "N") if n in free]), hertz=hertz))
     return Stage23Result(parameters, best, correlations, models, verdicts, curves, tuple(warnings))
+
+
+def _marginal_covariance(J, resid_q, qv, free, systematic):
+    """``(cov_q, report)``: the covariance in ``q`` of the free parameters, with each
+    ``systematic`` scale ``s`` (``{name: sigma}``) marginalised: the Jacobian gets the column
+    ``dr/ds`` (central difference, step 1e-3) and a prior row ``1/sigma``, and the free block
+    of the inverse is kept. ``report``: per scale its prior and the error the data leave it
+    (below ``sigma`` where the curve itself constrains the scale)."""
+    if not systematic:
+        return identify.covariance_from_jacobian(J), {}
+    names = list(systematic)
+    base = dict(zip(free, qv))
+    h = 1e-3
+    cols = [(resid_q(base, extra={n: 1.0 + h}) - resid_q(base, extra={n: 1.0 - h})) / (2 * h)
+            for n in names]
+    k, m = J.shape[1], len(names)
+    Ja = np.zeros((J.shape[0] + m, k + m))
+    Ja[:J.shape[0], :k] = J
+    for j, (n, col) in enumerate(zip(names, cols)):
+        Ja[:J.shape[0], k + j] = col
+        Ja[J.shape[0] + j, k + j] = 1.0 / float(systematic[n])
+    cov = identify.covariance_from_jacobian(Ja)
+    report = {n: {"prior_sigma": float(systematic[n]),
+                  "posterior_sigma": float(math.sqrt(max(cov[k + j, k + j], 0.0)))}
+              for j, n in enumerate(names)}
+    return cov[:k, :k], report
 
 
 def _shifted(model):

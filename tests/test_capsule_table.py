@@ -312,30 +312,60 @@ def test_wall_coupling_leaves_the_composition_below_1e25(path):
     assert new["III"]["median"] < old["III"]["median"] + 2e-3, (new, old)
 
 
-def test_capsule_scale_error_is_the_measured_systematic_error():
-    """cell_model.CAPSULE_SCALE_ERROR, the prior the fit marginalises the capsule table's
-    force scale with, is the rms over the stored full FE runs of each run's signed median
-    Stage II error (forces above 5 pN): 1.40 % on the 81 runs with the 7-node table. A table
-    or composition that moved it by a quarter fails here; and the scale acts on the force."""
-    from afmcell.fitting.cell_model import CAPSULE_SCALE_ERROR, run_params
+def _stage2_errors(min_n=0.0):
+    """Per stored full FE run with N >= ``min_n``: the composed model's signed relative Stage II
+    error where the force exceeds 5 pN, and ln(d / d_III) there (d_III: the run's onset)."""
+    from afmcell.fitting.cell_model import run_params
     from afmcell.fitting.synth_fe import load_runs
     paths = [*LOW_N_RUNS, N26_RUNS, N25_27_RUNS]
     if not all(p.exists() for p in paths):
         pytest.skip("stored FE runs not present")
-    med = []
+    out = []
     for path in paths:
         for cell_, run in load_runs(path).values():
             if isinstance(run, str):
                 continue
             sp = run["spec"]
+            prm = run_params(cell_, sp)
+            if prm["N"] < min_n:
+                continue
             d, f = np.asarray(run["depth"]), np.asarray(run["force"])
             on = np.nonzero(np.asarray(run["film_force"]) > 0)[0]
-            sel = (d < (d[on[0]] if on.size else np.inf) - 3e-9) & (f > 5e-12)
+            d_on = d[on[0]] if on.size else np.inf
+            sel = (d < d_on - 3e-9) & (f > 5e-12)
             if sel.sum() < 3:
                 continue
             m = CellModel(c0=float(sp["c0"]), R_t=float(sp["R_t"]),
                           half_angle=float(sp["half_angle"]))
-            med.append(float(np.median(m(run_params(cell_, sp), d)[sel] / f[sel] - 1)))
+            x = np.log(d[sel] / (d_on if np.isfinite(d_on) else d[sel].max()))
+            out.append((m(prm, d)[sel] / f[sel] - 1, x))
+    return out
+
+
+def test_capsule_tilt_error_is_the_measured_shape_error():
+    """cell_model.CAPSULE_TILT_ERROR: the rms over the 41 stored runs at N >= 1e24 (Stage II
+    above the noise) of the slope of each run's signed Stage II error against ln(d/d_III):
+    1.78 % per e-fold; the tilt acts as (d/d_max)^tilt on the capsule's force."""
+    from afmcell.fitting.cell_model import CAPSULE_TILT_ERROR
+    runs = _stage2_errors(min_n=1e24)
+    slopes = [np.polyfit(x, e, 1)[0] for e, x in runs if len(x) >= 5]
+    assert len(slopes) == 41
+    rms = math.sqrt(np.mean(np.square(slopes)))
+    assert abs(rms / CAPSULE_TILT_ERROR - 1) < 0.25, rms
+    m = CellModel(c0=MEDIA["cacl2"].c0, R_t=20e-9, half_angle=HALF)
+    prm = {"t_c": 300e-9, "N": 3e24, "p": 8e4, "E_e": 1.15e8, "R": 350e-9}
+    d1, F1, dmax = m.capsule_curve(prm)
+    _, F2, _ = m.capsule_curve({**prm, "capsule_tilt": 0.05})
+    assert np.allclose(F2 / F1, (d1 / dmax) ** 0.05, rtol=1e-9)
+
+
+def test_capsule_scale_error_is_the_measured_systematic_error():
+    """cell_model.CAPSULE_SCALE_ERROR, the prior the fit marginalises the capsule table's
+    force scale with, is the rms over the stored full FE runs of each run's signed median
+    Stage II error (forces above 5 pN): 1.40 % on the 81 runs with the 7-node table. A table
+    or composition that moved it by a quarter fails here; and the scale acts on the force."""
+    from afmcell.fitting.cell_model import CAPSULE_SCALE_ERROR
+    med = [float(np.median(e)) for e, _ in _stage2_errors()]
     rms = math.sqrt(np.mean(np.square(med)))
     assert len(med) == 81
     assert abs(rms / CAPSULE_SCALE_ERROR - 1) < 0.25, rms

@@ -473,3 +473,28 @@ def test_systematic_scale_is_marginalised_in_closed_form():
     assert rep["capsule_scale"]["posterior_sigma"] == pytest.approx(sigma, rel=1e-6)
     same, rep0 = _marginal_covariance(J, resid_q, qv, ["A", "k"], None)
     assert np.array_equal(same, cov0) and rep0 == {}
+
+
+def test_systematic_tilt_is_marginalised_about_zero():
+    """A ``*_tilt`` nuisance is taken at 0, not 1: for a model ``A g(d) exp(t x(d)) + k d`` its
+    Jacobian column is ``A g x`` (at t = 1 it would carry a factor e^x), so the marginal is
+    the closed form with that column."""
+    from afmcell.fitting import identify
+    from afmcell.fitting.stage23 import _marginal_covariance
+    d = np.linspace(0.02, 1.0, 50)
+    g, x = d ** 2, np.log(d)
+    noise, A, k, sigma = 0.05, 2.0, 0.7, 0.05
+
+    def resid_q(q, extra=None):
+        t = (extra or {}).get("capsule_tilt", 0.0)
+        return (A * g + k * d - (q["A"] * g * np.exp(t * x) + q["k"] * d)) / noise
+
+    qv = np.array([A, k])
+    J = identify.jacobian(lambda z: resid_q(dict(zip(["A", "k"], z))), qv, rel_step=1e-6)
+    cov, rep = _marginal_covariance(J, resid_q, qv, ["A", "k"], {"capsule_tilt": sigma})
+    G = np.column_stack([g, d]) / noise
+    c = A * g * x / noise
+    u = G.T @ c
+    expect = np.linalg.inv(G.T @ G - np.outer(u, u) / (1 / sigma ** 2 + c @ c))
+    assert np.allclose(cov, expect, rtol=1e-5)
+    assert rep["capsule_tilt"]["posterior_sigma"] < sigma      # the data constrain a tilt

@@ -31,7 +31,7 @@ import numpy as np
 from ..errors import AfmcellError
 from ..params import PARAMS, medium as get_medium
 from ..physics import double_layer as dl_physics
-from .cell_model import CAPSULE_LABEL, CAPSULE_SCALE_ERROR, CellModel
+from .cell_model import CAPSULE_LABEL, CAPSULE_SCALE_ERROR, CAPSULE_TILT_ERROR, CellModel
 from .results import CurveData, ParamResult
 from .stage23 import DEFAULT_BOX, NAMES, _coords, at_bound, fit_stage23
 
@@ -181,7 +181,8 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
                           double_layer=dl, other_params={"R": R},
                           profile=bool(st.stage23_profile), hertz=hertz,
                           model_rel_error=MODEL_REL_ERROR,
-                          systematic={"capsule_scale": CAPSULE_SCALE_ERROR},
+                          systematic={"capsule_scale": CAPSULE_SCALE_ERROR,
+                                      "capsule_tilt": CAPSULE_TILT_ERROR},
                           contact=prior, noise_scale=scale,
                           onset=(-float(s3.start) + FILM_GUESS) if not no3 and s3.start is not None
                           and s3.start < 0 else None, double_layer_free=dl_free)

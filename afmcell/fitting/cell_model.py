@@ -64,6 +64,12 @@ THIN_S, THIN_0 = 0.206, 0.38e-9
 #: (1.40 %, docs/inversion.md session 8). The fit marginalises the scale with this prior
 #: (stage23 ``systematic``), so that N and t_c carry it instead of reading it as information.
 CAPSULE_SCALE_ERROR = 0.014
+#: and the tilt of that error along the capsule's depth: the rms over the 41 stored runs at
+#: N >= 1e24 m^-3 (where Stage II stands above the noise) of the slope b of each run's signed
+#: Stage II error against ln(d/d_III), d_III the run's Stage III onset (1.78 % per e-fold,
+#: docs/inversion.md session 8); the fit marginalises ``capsule_tilt`` with it, the shape
+#: error a force scale cannot carry (it moves t_c where the contact is not resolved)
+CAPSULE_TILT_ERROR = 0.018
 CAPSULE_FORWARD = "fe-capsule-t1"
 
 
@@ -155,8 +161,10 @@ class CellModel:
     def capsule_curve(self, params: Mapping):
         """The capsule's (depth, force) from the FE table, and its largest depth
         ``t_c - h_f`` (the tip meets the envelope through the film). ``params["capsule_scale"]``
-        (default 1) multiplies the table's force: the fit's handle on the table's systematic
-        error (:data:`CAPSULE_SCALE_ERROR`)."""
+        (default 1) multiplies the table's force, ``params["capsule_tilt"]`` (default 0) by
+        ``(d/d_max)^tilt`` (``1 + tilt ln(d/d_max)`` to first order): the fit's handles on
+        the table's systematic error (:data:`CAPSULE_SCALE_ERROR`,
+        :data:`CAPSULE_TILT_ERROR`)."""
         p = {**self.base, **params}
         try:
             coords, _, ds = self.capsule.reduction.reduce(p)
@@ -173,6 +181,9 @@ class CellModel:
         scale = float(p.get("capsule_scale", 1.0))
         if scale != 1.0:       # the table's force scale as a nuisance (CAPSULE_SCALE_ERROR)
             F = F * scale
+        tilt = float(p.get("capsule_tilt", 0.0))
+        if tilt:      # and its tilt along the depth: (d/d_max)^tilt ~ 1 + tilt ln(d/d_max)
+            F = F * self._v_unit ** tilt
         # turgor stretches the envelope and thins the capsule bonded on it: the full FE's
         # II -> III onset comes earlier by THIN_S t_c s + THIN_0 (s = p R/(E_e t_e))
         s_t = (float(p.get("p", 0.0)) * float(p.get("R", 0.0))

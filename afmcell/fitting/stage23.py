@@ -179,11 +179,11 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     its tail merges with Stage II (a long Debye length and a stiff capsule), where a double
     layer left out would be read as capsule. Its amplitude and error are in
     ``models[model_name]["double_layer_joint"]``. ``systematic``: ``{name: sigma}``, model
-    parameters that are relative scales (1 as fitted) with a known systematic error ``sigma``
-    (e.g. the capsule table's ``capsule_scale``, cell_model.CAPSULE_SCALE_ERROR): each is
-    marginalised as a nuisance with a Gaussian prior of width ``sigma`` about 1 (the
-    Jacobian augmented by its column and prior row), so the errors of the others carry it;
-    the optimum is not moved."""
+    parameters with a known systematic error ``sigma``: relative scales (1 as fitted, e.g.
+    the capsule table's ``capsule_scale``, cell_model.CAPSULE_SCALE_ERROR) and, named
+    ``*_tilt``, relative slopes (0 as fitted, ``capsule_tilt``): each is marginalised as a
+    nuisance with a Gaussian prior of width ``sigma`` (the Jacobian augmented by its column
+    and prior row), so the errors of the others carry it; the optimum is not moved."""
     d = np.asarray(depth, dtype=float)
     f = np.asarray(force, dtype=float)
     if d.shape != f.shape or d.size < 8:
@@ -439,16 +439,17 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
 
 def _marginal_covariance(J, resid_q, qv, free, systematic):
     """``(cov_q, report)``: the covariance in ``q`` of the free parameters, with each
-    ``systematic`` scale ``s`` (``{name: sigma}``) marginalised: the Jacobian gets the column
-    ``dr/ds`` (central difference, step 1e-3) and a prior row ``1/sigma``, and the free block
-    of the inverse is kept. ``report``: per scale its prior and the error the data leave it
+    ``systematic`` nuisance ``s`` (``{name: sigma}``; at 1, or at 0 for a ``*_tilt``)
+    marginalised: the Jacobian gets the column ``dr/ds`` (central difference, step 1e-3)
+    and a prior row ``1/sigma``, and the free block of the inverse is kept. ``report``: per scale its prior and the error the data leave it
     (below ``sigma`` where the curve itself constrains the scale)."""
     if not systematic:
         return identify.covariance_from_jacobian(J), {}
     names = list(systematic)
     base = dict(zip(free, qv))
     h = 1e-3
-    cols = [(resid_q(base, extra={n: 1.0 + h}) - resid_q(base, extra={n: 1.0 - h})) / (2 * h)
+    c0 = {n: (0.0 if n.endswith("tilt") else 1.0) for n in names}
+    cols = [(resid_q(base, extra={n: c0[n] + h}) - resid_q(base, extra={n: c0[n] - h})) / (2 * h)
             for n in names]
     k, m = J.shape[1], len(names)
     Ja = np.zeros((J.shape[0] + m, k + m))

@@ -441,15 +441,16 @@ def _marginal_covariance(J, resid_q, qv, free, systematic):
     """``(cov_q, report)``: the covariance in ``q`` of the free parameters, with each
     ``systematic`` nuisance ``s`` (``{name: sigma}``; at 1, or at 0 for a ``*_tilt``)
     marginalised: the Jacobian gets the column ``dr/ds`` (central difference, step 1e-3)
-    and a prior row ``1/sigma``, and the free block of the inverse is kept. ``report``: per scale its prior and the error the data leave it
-    (below ``sigma`` where the curve itself constrains the scale)."""
+    and a prior row ``1/sigma``, and the free block of the inverse is kept. ``report``: per
+    nuisance its prior and the error the data leave it (below ``sigma`` where the curve itself
+    constrains it)."""
     if not systematic:
         return identify.covariance_from_jacobian(J), {}
     names = list(systematic)
     base = dict(zip(free, qv))
     h = 1e-3
-    c0 = {n: (0.0 if n.endswith("tilt") else 1.0) for n in names}
-    cols = [(resid_q(base, extra={n: c0[n] + h}) - resid_q(base, extra={n: c0[n] - h})) / (2 * h)
+    at = {n: (0.0 if n.endswith("_tilt") else 1.0) for n in names}     # the value as fitted
+    cols = [(resid_q(base, extra={n: at[n] + h}) - resid_q(base, extra={n: at[n] - h})) / (2 * h)
             for n in names]
     k, m = J.shape[1], len(names)
     Ja = np.zeros((J.shape[0] + m, k + m))

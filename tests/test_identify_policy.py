@@ -155,3 +155,24 @@ def test_surrogate_model_error_on_E_e_is_added_in_quadrature():
     assert r1 == pytest.approx(math.hypot(r0, E_E_MODEL_REL_ERROR), rel=0.01)
     assert sur.parameters["E_e"].stderr == pytest.approx(r1 * sur.parameters["E_e"].value,
                                                          rel=1e-6)
+
+
+@pytest.mark.parametrize("seed", [1, 3])
+def test_fit_restarts_from_a_lower_point_of_the_valley(seed):
+    """A fit stopped short of the valley's minimum (8 evaluations) is restarted once from the
+    lowest point E_e's valley walk found: it ends within 0.01 of the converged fit's
+    chi-square, where without the restart it stays 1.6-2.4 above it; a converged fit is not
+    restarted."""
+    noise, eps = 40e-12, 0.02
+    d, f = _data(seed, noise, eps)
+    kw = dict(noise=noise, starts=1, seed=0, fix={"t_c": T_C, "N": N_C}, compare=False)
+    full = stage23.fit_stage23(d, f, toy_valley, **kw)
+    short = stage23.fit_stage23(d, f, toy_valley, max_nfev=8, **kw)
+    stuck = stage23.fit_stage23(d, f, toy_valley, max_nfev=8, _restart=False, **kw)
+    c_full = full.models["gel"]["chisqr"]
+    assert "restarted_from_valley" not in full.models["gel"]
+    rs = short.models["gel"]["restarted_from_valley"]
+    assert rs["chisqr_before"] == pytest.approx(stuck.models["gel"]["chisqr"])
+    assert stuck.models["gel"]["chisqr"] > c_full + 1.0
+    assert short.models["gel"]["chisqr"] == pytest.approx(c_full, abs=0.01)
+    assert any("restarted there" in w for w in short.warnings)

@@ -244,6 +244,7 @@ class ValleyInterval:
     improved: bool = False            # a lower chi-square than the fit's was found
     q_min: float | None = None        # where the lowest chi-square was seen
     chi2_drop: float = 0.0            # by how much it is below the fit's
+    q_full_min: tuple = ()            # every coordinate at the lowest point (others re-fitted)
 
     @property
     def closed(self) -> bool:
@@ -316,7 +317,7 @@ def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
                             method="trf", ftol=ftol, xtol=1e-8, diff_step=diff_step)
         return sol.x, float(2.0 * sol.cost)
 
-    pts = [(float(q0[target]), c_fit)]
+    pts = [(float(q0[target]), c_fit, q0[others].copy())]
     for sign in (-1.0, 1.0):
         bound = lo[target] if sign < 0 else hi[target]
         prev_v, prev_u, prev2 = float(q0[target]), q0[others].copy(), None
@@ -329,7 +330,7 @@ def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
             if prev2 is not None:             # secant prediction along the valley
                 start += (prev_u - prev2[1]) * (v - prev_v) / (prev_v - prev2[0])
             u, cv = refit(v, start)
-            pts.append((v, cv))
+            pts.append((v, cv, u))
             if cv - c0 >= threshold:
                 # far above: the profile bends (e.g. a partner reached its bound and a wall
                 # begins): bisect towards the crossing, interpolation would misplace it
@@ -339,7 +340,7 @@ def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
                         break
                     m = 0.5 * (a_v + v)
                     um, cm = refit(m, a_u + (u - a_u) * 0.5)
-                    pts.append((m, cm))
+                    pts.append((m, cm, um))
                     if cm - c0 >= threshold:
                         v, u, cv = m, um, cm
                     else:
@@ -362,9 +363,12 @@ def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
     lower_v = float(grid[0]) if lo_open else lower_v
     upper_v = float(grid[-1]) if up_open else upper_v
     improved = c_ref < c_fit - 1e-6 * max(1.0, abs(c_fit)) - 1e-3 * threshold
+    z_min = q0.copy()
+    z_min[target], z_min[others] = pts[i_min][0], pts[i_min][2]
     return ValleyInterval(float(q0[target]), lower_v, upper_v, lo_open, up_open,
                           float(threshold), tuple(map(float, grid)), tuple(map(float, dch)),
-                          n_ev, bool(improved), float(grid[i_min]), float(c_fit - c_ref))
+                          n_ev, bool(improved), float(grid[i_min]), float(c_fit - c_ref),
+                          tuple(map(float, z_min)))
 
 
 def e_e_error(resid, q, J, i_e, i_p, corr, se_log, best, x_of_q, *, threshold, chi2,
@@ -388,6 +392,7 @@ def e_e_error(resid, q, J, i_e, i_p, corr, se_log, best, x_of_q, *, threshold, c
                  "upper_open": vi.upper_open, "n_evals": vi.n_evals,
                  "jacobian_stderr": best * LN10 * se_log, "improved": vi.improved,
                  "at_min": x_of_q(vi.q_min), "chi2_drop": vi.chi2_drop,
+                 "q_full_min": vi.q_full_min,
                  "cpu_s": time.process_time() - cpu0, "unit": "Pa"}
         if vi.closed:
             half = max(hi - best, best - lo) if vi.improved else 0.5 * (hi - lo)

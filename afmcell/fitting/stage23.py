@@ -155,7 +155,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                 model_rel_error: float = 0.0, contact: Mapping | None = None,
                 onset: float | None = None, noise_scale=None,
                 double_layer_free: Mapping | None = None,
-                systematic: Mapping | None = None) -> Stage23Result:
+                systematic: Mapping | None = None, _restart: bool = True) -> Stage23Result:
     """Fit Stages II/III; see the module docstring. ``depth`` [m] from first contact with the
     capsule surface, ``force`` [N] (baseline removed), ``noise`` [N] per point; ``profile``:
     ``True`` (every free parameter) or an iterable of names to profile; ``model_rel_error``:
@@ -183,7 +183,18 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     the capsule table's ``capsule_scale``, cell_model.CAPSULE_SCALE_ERROR) and, named
     ``*_tilt``, relative slopes (0 as fitted, ``capsule_tilt``): each is marginalised as a
     nuisance with a Gaussian prior of width ``sigma`` (the Jacobian augmented by its column
-    and prior row), so the errors of the others carry it; the optimum is not moved."""
+    and prior row), so the errors of the others carry it; the optimum is not moved.
+    Where ``E_e``'s walk along the ``p``-``E_e`` valley finds a chi-square lower than the
+    fit's by more than ``VALLEY_RESTART_DROP`` (in units of the error scale), the fit is
+    restarted once from that point and the better of the two is returned (a warning and
+    ``models[model_name]["restarted_from_valley"]`` say so)."""
+    again = dict(box=box, fix=fix, priors=priors, seed=seed, double_layer=double_layer,
+                 other_params=other_params, profile=profile, compare=compare, hertz=hertz,
+                 corr_threshold=corr_threshold, rel_stderr_max=rel_stderr_max,
+                 max_nfev=max_nfev, model_name=model_name, model_rel_error=model_rel_error,
+                 contact=contact, onset=onset, noise_scale=noise_scale,
+                 double_layer_free=double_layer_free, systematic=systematic)
+    model_given = model
     d = np.asarray(depth, dtype=float)
     f = np.asarray(force, dtype=float)
     if d.shape != f.shape or d.size < 8:
@@ -330,7 +341,22 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
             coords["E_e"].x, threshold=scale, chi2=chi2, profiled="E_e" in profiles,
             surrogate=bool(model_rel_error))
         if entry:
+            q_min = entry.pop("q_full_min", ())
             prof_out["E_e"] = entry
+            if _restart and entry["improved"] and q_min and \
+                    entry["chi2_drop"] > VALLEY_RESTART_DROP * scale:
+                start = {n: coords[n].x(q) for n, q in zip(free, q_min)}
+                other_fit = fit_stage23(depth, force, model_given, noise=noise, initial=start,
+                                        starts=1, _restart=False, **again)
+                chi2_new = float(other_fit.models[model_name]["chisqr"])
+                if chi2_new < chi2 - 1e-6 * max(1.0, chi2):
+                    other_fit.models[model_name]["restarted_from_valley"] = {
+                        "chisqr_before": chi2, "chisqr_after": chi2_new,
+                        "chi2_drop_seen": entry["chi2_drop"]}
+                    return replace(other_fit, warnings=other_fit.warnings + (
+                        f"the fit missed the p-E_e valley's minimum (its profile found "
+                        f"chi-square {entry['chi2_drop']:.3g} lower): restarted there, "
+                        f"chi-square {chi2:.6g} -> {chi2_new:.6g}",))
         warnings.extend(warn)
     # determined combinations
     combos, combo_out = {}, {}
@@ -435,6 +461,11 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
             model(best, dd), dtype=float), double_layer=dl_all, other=other,
             n_gel_stage2=len([n for n in ("t_c", "N") if n in free]), hertz=hertz))
     return Stage23Result(parameters, best, correlations, models, verdicts, curves, tuple(warnings))
+
+
+#: the drop in chi-square (in units of the error scale) below the fit's optimum, seen by the
+#: E_e valley walk, above which the fit is restarted from the walk's lowest point
+VALLEY_RESTART_DROP = 0.1
 
 
 def _marginal_covariance(J, resid_q, qv, free, systematic):

@@ -450,7 +450,7 @@ def test_systematic_scale_is_marginalised_in_closed_form():
     product), ``k``'s is unchanged where ``g`` is orthogonal to it, and the data leave ``s``
     its prior width; without ``systematic`` the covariance is the Jacobian's."""
     from afmcell.fitting import identify
-    from afmcell.fitting.stage23 import _marginal_covariance
+    from afmcell.fitting.identify import marginal_covariance as _marginal_covariance
     d = np.linspace(0.0, 1.0, 60)
     g = d ** 2
     noise, A, k, sigma = 0.05, 2.0, 0.7, 0.03
@@ -480,7 +480,7 @@ def test_systematic_tilt_is_marginalised_about_zero():
     Jacobian column is ``A g x`` (at t = 1 it would carry a factor e^x), so the marginal is
     the closed form with that column."""
     from afmcell.fitting import identify
-    from afmcell.fitting.stage23 import _marginal_covariance
+    from afmcell.fitting.identify import marginal_covariance as _marginal_covariance
     d = np.linspace(0.02, 1.0, 50)
     g, x = d ** 2, np.log(d)
     noise, A, k, sigma = 0.05, 2.0, 0.7, 0.05

@@ -125,6 +125,35 @@ def covariance_from_jacobian(J, *, rcond: float = 1e-13) -> np.ndarray:
     return (V / np.maximum(w, floor)) @ V.T
 
 
+def marginal_covariance(J, resid_q, qv, free, systematic):
+    """``(cov_q, report)``: the covariance in ``q`` of the free parameters ``free`` (at ``qv``,
+    Jacobian ``J`` of the residuals ``resid_q(q, extra=None)``), with each
+    ``systematic`` nuisance ``s`` (``{name: sigma}``; at 1, or at 0 for a ``*_tilt``)
+    marginalised: the Jacobian gets the column ``dr/ds`` (central difference, step 1e-3)
+    and a prior row ``1/sigma``, and the free block of the inverse is kept. ``report``: per
+    nuisance its prior and the error the data leave it (below ``sigma`` where the curve itself
+    constrains it)."""
+    if not systematic:
+        return covariance_from_jacobian(J), {}
+    names = list(systematic)
+    base = dict(zip(free, qv))
+    h = 1e-3
+    at = {n: (0.0 if n.endswith("_tilt") else 1.0) for n in names}     # the value as fitted
+    cols = [(resid_q(base, extra={n: at[n] + h}) - resid_q(base, extra={n: at[n] - h})) / (2 * h)
+            for n in names]
+    k, m = J.shape[1], len(names)
+    Ja = np.zeros((J.shape[0] + m, k + m))
+    Ja[:J.shape[0], :k] = J
+    for j, (n, col) in enumerate(zip(names, cols)):
+        Ja[:J.shape[0], k + j] = col
+        Ja[J.shape[0] + j, k + j] = 1.0 / float(systematic[n])
+    cov = covariance_from_jacobian(Ja)
+    report = {n: {"prior_sigma": float(systematic[n]),
+                  "posterior_sigma": float(math.sqrt(max(cov[k + j, k + j], 0.0)))}
+              for j, n in enumerate(names)}
+    return cov[:k, :k], report
+
+
 def usable_covariance(cov) -> bool:
     if cov is None:
         return False

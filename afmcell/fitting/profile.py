@@ -30,6 +30,9 @@ from .identify import LN10, covariance_from_jacobian
 #: |r(p, E_e)| above which the Stage II/III fit reports ``E_e``'s error from
 #: :func:`valley_interval` instead of the Jacobian's linear marginal (docs/inversion.md)
 VALLEY_CORR = 0.99
+#: the drop in chi-square (in units of the error scale) below the fit's optimum, seen by the
+#: E_e valley walk, above which the Stage II/III fit is restarted from the walk's lowest point
+VALLEY_RESTART_DROP = 0.1
 #: the FE surrogate's own relative error on a fitted E_e, added to its error in quadrature
 #: by the Stage II/III fit when its forward model has an error (``model_rel_error`` > 0): on
 #: 330 FE-made curves E_e's errors have a floor of ~8 % at any stated error; 5 % brings both

@@ -35,7 +35,7 @@ from ..errors import ConvergenceError, InputError, ParameterError
 from ..params import PARAMS
 from . import identify
 from .model_compare import compare_stage2
-from .profile import E_E_MODEL_REL_ERROR, e_e_error, profile_interval
+from .profile import E_E_MODEL_REL_ERROR, VALLEY_RESTART_DROP, e_e_error, profile_interval
 from .results import CurveData, ParamResult
 
 NAMES = ("t_c", "N", "p", "E_e")
@@ -302,7 +302,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     J = identify.jacobian(lambda z: resid_q(dict(zip(free, z))), qv, rel_step=1e-5,
                           lower=np.zeros(k), upper=np.ones(k))
     span = np.array([coords[n].span for n in free])
-    cov_q, sys_out = _marginal_covariance(J, resid_q, qv, free, systematic)
+    cov_q, sys_out = identify.marginal_covariance(J, resid_q, qv, free, systematic)
     scale = 1.0
     if redchi > 1.5:
         scale = redchi
@@ -461,39 +461,6 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
             model(best, dd), dtype=float), double_layer=dl_all, other=other,
             n_gel_stage2=len([n for n in ("t_c", "N") if n in free]), hertz=hertz))
     return Stage23Result(parameters, best, correlations, models, verdicts, curves, tuple(warnings))
-
-
-#: the drop in chi-square (in units of the error scale) below the fit's optimum, seen by the
-#: E_e valley walk, above which the fit is restarted from the walk's lowest point
-VALLEY_RESTART_DROP = 0.1
-
-
-def _marginal_covariance(J, resid_q, qv, free, systematic):
-    """``(cov_q, report)``: the covariance in ``q`` of the free parameters, with each
-    ``systematic`` nuisance ``s`` (``{name: sigma}``; at 1, or at 0 for a ``*_tilt``)
-    marginalised: the Jacobian gets the column ``dr/ds`` (central difference, step 1e-3)
-    and a prior row ``1/sigma``, and the free block of the inverse is kept. ``report``: per
-    nuisance its prior and the error the data leave it (below ``sigma`` where the curve itself
-    constrains it)."""
-    if not systematic:
-        return identify.covariance_from_jacobian(J), {}
-    names = list(systematic)
-    base = dict(zip(free, qv))
-    h = 1e-3
-    at = {n: (0.0 if n.endswith("_tilt") else 1.0) for n in names}     # the value as fitted
-    cols = [(resid_q(base, extra={n: at[n] + h}) - resid_q(base, extra={n: at[n] - h})) / (2 * h)
-            for n in names]
-    k, m = J.shape[1], len(names)
-    Ja = np.zeros((J.shape[0] + m, k + m))
-    Ja[:J.shape[0], :k] = J
-    for j, (n, col) in enumerate(zip(names, cols)):
-        Ja[:J.shape[0], k + j] = col
-        Ja[J.shape[0] + j, k + j] = 1.0 / float(systematic[n])
-    cov = identify.covariance_from_jacobian(Ja)
-    report = {n: {"prior_sigma": float(systematic[n]),
-                  "posterior_sigma": float(math.sqrt(max(cov[k + j, k + j], 0.0)))}
-              for j, n in enumerate(names)}
-    return cov[:k, :k], report
 
 
 def _shifted(model):

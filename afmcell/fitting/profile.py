@@ -245,9 +245,8 @@ class ValleyInterval:
     dchi2: tuple = ()                 # relative to the lowest chi-square seen
     n_evals: int = 0
     improved: bool = False            # a lower chi-square than the fit's was found
-    q_min: float | None = None        # where the lowest chi-square was seen
     chi2_drop: float = 0.0            # by how much it is below the fit's
-    q_full_min: tuple = ()            # every coordinate at the lowest point (others re-fitted)
+    q_min: tuple = ()                 # where it was seen: every coordinate (others re-fitted)
 
     @property
     def closed(self) -> bool:
@@ -370,14 +369,15 @@ def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
     z_min[target], z_min[others] = pts[i_min][0], pts[i_min][2]
     return ValleyInterval(float(q0[target]), lower_v, upper_v, lo_open, up_open,
                           float(threshold), tuple(map(float, grid)), tuple(map(float, dch)),
-                          n_ev, bool(improved), float(grid[i_min]), float(c_fit - c_ref),
-                          tuple(map(float, z_min)))
+                          n_ev, bool(improved), float(c_fit - c_ref), tuple(map(float, z_min)))
 
 
 def e_e_error(resid, q, J, i_e, i_p, corr, se_log, best, x_of_q, *, threshold, chi2,
               profiled=False, surrogate=False):
     """``E_e``'s error in the Stage II/III fit (docs/inversion.md, session 7), in the fit's
-    log10 coordinate: ``(profile entry or None, se_log, warnings)``.
+    log10 coordinate: ``(profile entry or None, se_log, warnings, lower point)``, the last
+    the walk's lowest point (every coordinate, in ``q``) where it found one below the fit's,
+    else None.
 
     Where ``|r(p, E_e)| > VALLEY_CORR`` and ``E_e`` is not profiled anyway, its interval is
     :func:`valley_interval`'s (``resid``, ``q``, ``J`` in the fit's ``q`` coordinates, ``i_e``
@@ -386,7 +386,7 @@ def e_e_error(resid, q, J, i_e, i_p, corr, se_log, best, x_of_q, *, threshold, c
     the larger distance from the value to an end, so that it contains the interval); the
     Jacobian's error is kept in the entry. With a forward model that has an error
     (``surrogate``), :data:`E_E_MODEL_REL_ERROR` is added in quadrature."""
-    entry, warnings = None, []
+    entry, warnings, lower_q = None, [], None
     if i_p is not None and not profiled and abs(corr[i_p, i_e]) > VALLEY_CORR:
         cpu0 = time.process_time()
         vi = valley_interval(resid, q, J, i_e, threshold=threshold, chi2_min=chi2)
@@ -394,14 +394,14 @@ def e_e_error(resid, q, J, i_e, i_p, corr, se_log, best, x_of_q, *, threshold, c
         entry = {"method": "valley", "lower": lo, "upper": hi, "lower_open": vi.lower_open,
                  "upper_open": vi.upper_open, "n_evals": vi.n_evals,
                  "jacobian_stderr": best * LN10 * se_log, "improved": vi.improved,
-                 "at_min": x_of_q(vi.q_min), "chi2_drop": vi.chi2_drop,
-                 "q_full_min": vi.q_full_min,
+                 "at_min": x_of_q(vi.q_min[i_e]), "chi2_drop": vi.chi2_drop,
                  "cpu_s": time.process_time() - cpu0, "unit": "Pa"}
         if vi.closed:
             half = max(hi - best, best - lo) if vi.improved else 0.5 * (hi - lo)
             se_log = half / (best * LN10)
         if vi.improved:
             warnings.append("the profile of E_e found a better optimum than the fit")
+            lower_q = vi.q_min
     if surrogate and E_E_MODEL_REL_ERROR:
         se_log = math.hypot(se_log, E_E_MODEL_REL_ERROR / LN10)
-    return entry, float(se_log), warnings
+    return entry, float(se_log), warnings, lower_q

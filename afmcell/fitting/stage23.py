@@ -145,6 +145,10 @@ def _coords(box, fix, priors):
     return coords, fixed
 
 
+#: the arguments of :func:`fit_stage23` a restart from a better point does not repeat
+_NOT_REPEATED = ("depth", "force", "model", "noise", "initial", "starts", "_restart")
+
+
 def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | None = None,
                 fix: Mapping | None = None, priors: Mapping | None = None,
                 initial: Mapping | None = None, starts: int = 4, seed: int | None = 0,
@@ -188,12 +192,8 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     fit's by more than ``VALLEY_RESTART_DROP`` (in units of the error scale), the fit is
     restarted once from that point and the better of the two is returned (a warning and
     ``models[model_name]["restarted_from_valley"]`` say so)."""
-    again = dict(box=box, fix=fix, priors=priors, seed=seed, double_layer=double_layer,
-                 other_params=other_params, profile=profile, compare=compare, hertz=hertz,
-                 corr_threshold=corr_threshold, rel_stderr_max=rel_stderr_max,
-                 max_nfev=max_nfev, model_name=model_name, model_rel_error=model_rel_error,
-                 contact=contact, onset=onset, noise_scale=noise_scale,
-                 double_layer_free=double_layer_free, systematic=systematic)
+    # the settings a restart repeats (every argument but the data, the start and the restart)
+    again = {k: v for k, v in locals().items() if k not in _NOT_REPEATED}
     model_given = model
     d = np.asarray(depth, dtype=float)
     f = np.asarray(force, dtype=float)
@@ -299,8 +299,9 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         warnings.append("the forward model returned non-finite forces at the optimum")
     # covariance in the transformed coordinates t (log10 or linear), from the Jacobian in q
     qv = np.array([qbest[n] for n in free])
-    J = identify.jacobian(lambda z: resid_q(dict(zip(free, z))), qv, rel_step=1e-5,
-                          lower=np.zeros(k), upper=np.ones(k))
+    def resid_z(z):                                # the residuals of a vector in q
+        return resid_q(dict(zip(free, z)))
+    J = identify.jacobian(resid_z, qv, rel_step=1e-5, lower=np.zeros(k), upper=np.ones(k))
     span = np.array([coords[n].span for n in free])
     cov_q, sys_out = identify.marginal_covariance(J, resid_q, qv, free, systematic)
     scale = 1.0
@@ -335,17 +336,15 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                 warnings.append(f"the profile of {n} found a better optimum than the fit")
     if "E_e" in free:      # E_e along a curved p-E_e valley; the surrogate's own error on it
         ie = free.index("E_e")
-        entry, se_t[ie], warn = e_e_error(
-            lambda z: resid_q(dict(zip(free, z))), qv, J, ie,
-            free.index("p") if "p" in free else None, corr, se_t[ie], best["E_e"],
-            coords["E_e"].x, threshold=scale, chi2=chi2, profiled="E_e" in profiles,
-            surrogate=bool(model_rel_error))
+        entry, se_t[ie], warn, lower_q = e_e_error(
+            resid_z, qv, J, ie, free.index("p") if "p" in free else None, corr, se_t[ie],
+            best["E_e"], coords["E_e"].x, threshold=scale, chi2=chi2,
+            profiled="E_e" in profiles, surrogate=bool(model_rel_error))
         if entry:
-            q_min = entry.pop("q_full_min", ())
             prof_out["E_e"] = entry
-            if _restart and entry["improved"] and q_min and \
+            if _restart and lower_q is not None and \
                     entry["chi2_drop"] > VALLEY_RESTART_DROP * scale:
-                start = {n: coords[n].x(q) for n, q in zip(free, q_min)}
+                start = {n: coords[n].x(q) for n, q in zip(free, lower_q)}
                 other_fit = fit_stage23(depth, force, model_given, noise=noise, initial=start,
                                         starts=1, _restart=False, **again)
                 chi2_new = float(other_fit.models[model_name]["chisqr"])

@@ -73,3 +73,26 @@ def test_turgor_beyond_the_inflation_limit_is_named():
     with pytest.raises(NoEquilibriumError, match="inflation limit"):
         simulate(SceneSpec(E_e=1e6, t_c=0.0, mesh="coarse", depth=5e-9, steps=1,
                            support="equator"))
+
+
+def test_tail_steps_add_output_depths_over_the_last_fraction():
+    """``tail_steps`` adds uniform output depths over the last TAIL_FRACTION of the depth
+    (the capsule's compaction), keeps the uniform ones, and leaves a tail-less scene's cache
+    key unchanged (a table built before the field re-runs nothing)."""
+    from afmcell.fe.scenes import TAIL_FRACTION, _depth_targets
+    from afmcell.fitting.surrogate_cell import _spec_key
+    plain = SceneSpec(depth=100e-9, steps=10)
+    np.testing.assert_allclose(_depth_targets(plain), 1e-8 * np.arange(1, 11), rtol=1e-12)
+    tailed = plain.with_(tail_steps=6)
+    d = _depth_targets(tailed)
+    assert np.all(np.diff(d) > 0) and d[-1] == pytest.approx(100e-9, rel=1e-12)
+    assert set(np.round(_depth_targets(plain) * 1e9, 6)) <= set(np.round(d * 1e9, 6))
+    tail = d[d > 100e-9 * (1 - TAIL_FRACTION) * (1 + 1e-9)]
+    # 6 tail depths spaced 2.5 nm, with the uniform 90 and 100 nm among them: 85 < d <= 100
+    np.testing.assert_allclose(tail * 1e9, [87.5, 90.0, 92.5, 95.0, 97.5, 100.0], rtol=1e-9)
+    assert _spec_key(plain) != _spec_key(tailed)
+    key = dict(plain.as_dict())
+    key.pop("tail_steps")
+    assert _spec_key(plain) == _spec_key(key)
+    with pytest.raises(ParameterError, match="tail_steps"):
+        SceneSpec(tail_steps=-1)

@@ -35,6 +35,8 @@ from .threads import fe_threads
 #: for Table 1), are not resolved by the mesh; the Stage III slope does not depend on it (2 vs
 #: 5 nm: within 1.5 %), the onset moves by the film thickness.
 DEFAULT_FILM = 4e-9
+#: ``SceneSpec.tail_steps`` spreads its output depths over this last fraction of the depth
+TAIL_FRACTION = 0.15
 
 # mesh presets: element size at the tip [m], growth factors, envelope layers. ``h_capsule``: the
 # arc size at the tip when a capsule is meshed. Finer capsule meshes stall in Stage II under the
@@ -71,6 +73,9 @@ class SceneSpec:
     half_angle: float = _params.PARAMS["half_angle"].default
     depth: float = 400e-9
     steps: int = 40
+    tail_steps: int = 0                 # output depths added, uniformly, over the last
+    #                                     TAIL_FRACTION of the depth (a curve that steepens
+    #                                     there: the capsule's compaction); 0: none
     mesh: str | float = "default"
     support: str = "bottom"
     support_angle: float = math.radians(30.0)
@@ -99,6 +104,8 @@ class SceneSpec:
             raise ParameterError(f"depth must be positive, got {self.depth!r} m")
         if int(self.steps) < 1:
             raise ParameterError(f"steps must be >= 1, got {self.steps!r}")
+        if int(self.tail_steps) < 0:
+            raise ParameterError(f"tail_steps must be >= 0, got {self.tail_steps!r}")
         if isinstance(self.mesh, str) and self.mesh not in MESH_PRESETS:
             raise ParameterError(f"mesh must be one of {', '.join(MESH_PRESETS)} or a size, "
                                  f"got {self.mesh!r}")
@@ -331,7 +338,14 @@ DRIVER_SESSION3 = {"exact_tangent_below": 0.0, "al_lag": False, "quick": 5, "gro
 
 
 def _depth_targets(spec: SceneSpec) -> np.ndarray:
-    return spec.depth * np.arange(1, int(spec.steps) + 1) / int(spec.steps)
+    """Output depths: ``steps`` uniform ones, and ``tail_steps`` more spread uniformly over the
+    last :data:`TAIL_FRACTION` of the depth (the union, as fractions rounded to 1e-12)."""
+    n, m = int(spec.steps), int(spec.tail_steps)
+    frac = np.arange(1, n + 1) / n
+    if m > 0:
+        tail = 1.0 - TAIL_FRACTION + TAIL_FRACTION * np.arange(1, m + 1) / m
+        frac = np.unique(np.round(np.concatenate([frac, tail]), 12))
+    return spec.depth * frac
 
 
 def simulate(spec: SceneSpec, *, progress=None, keep_u: bool = True) -> SimResult:
@@ -387,8 +401,7 @@ def simulate(spec: SceneSpec, *, progress=None, keep_u: bool = True) -> SimResul
         wall = time.perf_counter() - t0
         d = np.array([s[0] for s in seen])
         fz = np.array([s[1] for s in seen])
-        keep = np.isin(np.round(d / spec.depth * spec.steps, 9),
-                       np.round(targets / spec.depth * spec.steps, 9))
+        keep = np.isin(np.round(d / spec.depth, 9), np.round(targets / spec.depth, 9))
         return SimResult(spec, d[keep], fz[keep],
                          f"{stop} at depth {d[-1]:.4g} m",
                          float(d[-1]), len(seen), -1, -1, float("nan"),

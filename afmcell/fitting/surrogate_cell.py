@@ -29,10 +29,11 @@ FE_SETTINGS = {"geometry": "sphere", "mesh": "coarse", "steps": 40, "solver": "a
 
 def fe_forward(params: Mapping, depth, *, geometry: str = "sphere", mesh="coarse",
                steps: int = 40, solver: str = "auto", wall_limit: float = 300.0,
-               cache: str | None = None, retry: tuple = ()) -> np.ndarray:
+               cache: str | None = None, retry: tuple = (), tail_steps: int = 0) -> np.ndarray:
     """The FE forward model through the scene API of ``afmcell.fe.scenes`` (issue 4):
     ``SceneSpec(**params, depth=max(depth), steps=..., mesh=...)`` and ``simulate(spec)``;
-    the curve (depths ``max(depth) k/steps``) is continued through (0, 0) and interpolated
+    the curve (depths ``max(depth) k/steps``, and ``tail_steps`` more over the last 15 % of
+    the depth: ``SceneSpec.tail_steps``) is continued through (0, 0) and interpolated
     monotonically (PCHIP) onto ``depth``. A run that stops early raises
     :class:`~afmcell.errors.ConvergenceError` (recorded as a failed table point).
     Module-level, so that a ``functools.partial`` of it pickles for process pools and Dask.
@@ -49,9 +50,10 @@ def fe_forward(params: Mapping, depth, *, geometry: str = "sphere", mesh="coarse
     dmax = float(depth.max())
     fields = set(scenes.SceneSpec.__dataclass_fields__)
     phys = {k: float(v) for k, v in params.items() if k in fields and
-            k not in ("geometry", "mesh", "solver", "depth", "steps", "wall_limit")}
+            k not in ("geometry", "mesh", "solver", "depth", "steps", "wall_limit", "tail_steps")}
     spec = scenes.SceneSpec(**phys, geometry=geometry, depth=dmax, steps=int(steps), mesh=mesh,
-                            solver=solver, wall_limit=float(wall_limit))
+                            solver=solver, wall_limit=float(wall_limit),
+                            tail_steps=int(tail_steps))
     attempts = [spec] + [spec.with_(**change) for change in retry]
     for k, attempt in enumerate(attempts):
         try:
@@ -71,6 +73,8 @@ def _spec_key(spec) -> str:
     d = {k: (float(f"{v:.10g}") if isinstance(v, float) else v)
          for k, v in (spec.as_dict() if hasattr(spec, "as_dict") else spec).items()
          if k not in ("solver", "wall_limit", "cpu_limit", "extra")}
+    if not d.get("tail_steps"):          # a scene without a tail keeps its key of before
+        d.pop("tail_steps", None)
     return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:24]
 
 

@@ -101,3 +101,26 @@ def test_bad_requests():
         profile_interval(mini, "zz", result=res)
     pi = profile_interval(mini, "a", result=res)       # no other free parameter: direct chi2
     assert pi.status == "ok" and pi.half_width == pytest.approx(res.params["a"].stderr, rel=1e-3)
+
+
+def test_p_model_error_is_the_least_squares_ratio_of_the_residual_derivatives():
+    """Residuals linear in ln E_e and ln p (``r = a ln E_e + b ln p + c``): the change of ln p
+    that reproduces a change of ln E_e is (a.b)/(b.b) of it, so p carries that ratio times
+    E_E_MODEL_REL_ERROR (in log10) in quadrature with its own error; a p that the residuals do
+    not depend on leaves the error as it was."""
+    import math
+    from afmcell.fitting.profile import E_E_MODEL_REL_ERROR, p_model_error
+    rng = np.random.default_rng(1)
+    a, b, c = rng.normal(size=50), rng.normal(size=50), rng.normal(size=50)
+    best = {"E_e": 1e8, "p": 5e4}
+
+    def resid(q, extra):
+        x = {**best, **extra}
+        return a * math.log(x["E_e"]) + b * math.log(x["p"]) + c
+    se, entry = p_model_error(resid, {}, best, 0.01)
+    ratio = float(a @ b) / float(b @ b)
+    assert entry["ratio_dlnp_dlnE_e"] == pytest.approx(ratio, rel=1e-6)
+    extra = abs(ratio) * E_E_MODEL_REL_ERROR / math.log(10)
+    assert se == pytest.approx(math.hypot(0.01, extra), rel=1e-6)
+    flat = p_model_error(lambda q, extra: a * math.log({**best, **extra}["E_e"]), {}, best, 0.01)
+    assert flat == (0.01, None)

@@ -177,12 +177,14 @@ def test_fit_recovers_t_c_and_k_and_flags_p_E_e(cacl2):
             assert abs(p.value - cell_[n]) < 4 * p.stderr + 0.1 * cell_[n]
 
 
-@pytest.mark.xfail(strict=True, reason="measured shortfall (docs/inversion.md): at Table 1's "
-                   "turgor strain (0.01) Stage III depends on p only weakly, and the cell "
-                   "model's Stage III is a few % off the full FE (median 1.4 %, up to 10 % at "
-                   "the onset): p with E_e fixed comes out 107 +- 10 kPa for 72 kPa")
-def test_p_with_E_e_fixed_is_right_within_its_error_or_flagged(cacl2):
-    """E_e fixed at the truth: p is either within 3 of its errors or flagged."""
+def test_p_with_E_e_fixed_carries_the_stage3_model_error(cacl2):
+    """E_e fixed at the truth. Before session 9 p came out 107 +- 10 kPa for 72 kPa (3.5
+    sigma, a strict xfail): at Table 1's turgor strain Stage III hardly depends on p, and the
+    cell model's few % of Stage III error was not in p's error. That error, stated as 5 % of
+    E_e (E_E_MODEL_REL_ERROR), carried to p by d ln p / d ln E_e (about 4.5 here) is about
+    22 %: p is flagged (over the 15 % to which it is reported), and its best value lies within
+    2 of its widened errors of the truth."""
+    from afmcell.fitting.profile import E_E_MODEL_REL_ERROR
     cell_, run, model = cacl2
     d, F, Fn, noise = _from_run(run, seed=5)
     res = fit_stage23(d, Fn, model, noise=noise, starts=2, seed=2, fix={"E_e": cell_["E_e"]},
@@ -190,10 +192,12 @@ def test_p_with_E_e_fixed_is_right_within_its_error_or_flagged(cacl2):
                       onset=_onset(run))
     p = res.parameters["p"]
     assert res.parameters["E_e"].status == "fixed"
-    if p.status == "fitted":
-        assert abs(p.value - cell_["p"]) < 3 * p.stderr
-    else:
-        assert p.status == "not_determinable" and p.reason
+    pe = res.models["gel"]["p_model_error"]
+    assert 2.0 < pe["ratio_dlnp_dlnE_e"] < 10.0, pe
+    rel = res.verdicts["p"].relative_stderr
+    assert rel > abs(pe["ratio_dlnp_dlnE_e"]) * E_E_MODEL_REL_ERROR * 0.999
+    assert p.status == "not_determinable" and "exceeds" in p.reason and "--fix" in p.reason
+    assert abs(res.best["p"] / cell_["p"] - 1) < 2 * rel
 
 
 def test_a_short_stage3_does_not_separate_p_and_E_e(cacl2):

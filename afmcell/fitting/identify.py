@@ -340,3 +340,20 @@ def to_param_result(name: str, value: float, stderr: float | None, unit: str,
     if verdict is not None and not verdict.determinable:
         return ParamResult(name, None, unit, "not_determinable", None, verdict.reason, model)
     return ParamResult(name, value, unit, "fitted", stderr, None, model)
+
+
+def stage3_stiffness(model, physical, qbest, free, d, cov_q):
+    """Slope [N/m] of the fitted curve over the data beyond ``t_c``, with its error."""
+    best = physical(qbest)
+    sel = d + float(best.get("dx", 0.0)) > best["t_c"]      # beyond t_c in the model's depth
+    if sel.sum() < 3:
+        return None
+    ds = d[sel]
+
+    def slope(z):
+        y = np.asarray(model(physical(dict(zip(free, z))), ds), dtype=float)
+        return np.polyfit(ds, y, 1)[0]
+    z0 = np.array([qbest[n] for n in free])
+    val, se = propagate(slope, z0, cov_q, rel_step=1e-5)
+    return {"value": val, "stderr": se, "unit": "N/m", "depth_range": [float(ds.min()),
+                                                                      float(ds.max())]}

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -405,3 +406,30 @@ def e_e_error(resid, q, J, i_e, i_p, corr, se_log, best, x_of_q, *, threshold, c
     if surrogate and E_E_MODEL_REL_ERROR:
         se_log = math.hypot(se_log, E_E_MODEL_REL_ERROR / LN10)
     return entry, float(se_log), warnings, lower_q
+
+
+def p_model_error(resid, q: Mapping, best: Mapping, se_log: float, *, h: float = 1e-3):
+    """``p``'s error (log10 coordinate) with the forward model's Stage III error carried to it:
+    ``(se_log, entry)``.
+
+    That error is stated as :data:`E_E_MODEL_REL_ERROR` of ``E_e`` (the 330-curve calibration,
+    :func:`e_e_error`). The change of ``ln p`` that reproduces a change of ``ln E_e`` in the fit's
+    weighted residuals best (least squares) is ``ratio`` times it, ``ratio = (g_E . g_p) /
+    (g_p . g_p)`` with ``g`` the residuals' central differences in ``ln E_e`` and ``ln p``
+    (``resid(q, extra)`` evaluates them with ``extra`` physical values; ``E_e`` may be fixed).
+    So ``p`` carries ``|ratio| E_E_MODEL_REL_ERROR`` in quadrature: at a small turgor strain,
+    where Stage III hardly depends on ``p``, a few % of model error in the slope is tens of %
+    of ``p`` (docs/inversion.md, session 9)."""
+    def g(name):
+        up = resid(q, {name: best[name] * math.exp(h)})
+        down = resid(q, {name: best[name] * math.exp(-h)})
+        return (np.asarray(up) - np.asarray(down)) / (2.0 * h)
+    g_e, g_p = g("E_e"), g("p")
+    gg = float(g_p @ g_p)
+    if not gg > 0 or not np.all(np.isfinite(g_e)) or not np.all(np.isfinite(g_p)):
+        return float(se_log), None
+    ratio = float(g_e @ g_p) / gg
+    extra = abs(ratio) * E_E_MODEL_REL_ERROR / LN10
+    return float(math.hypot(se_log, extra)), {
+        "ratio_dlnp_dlnE_e": ratio, "model_stderr_log10": extra,
+        "note": "the Stage III model error (E_e_model_rel_error) carried to p"}

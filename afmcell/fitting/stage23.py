@@ -35,7 +35,8 @@ from ..errors import ConvergenceError, InputError, ParameterError
 from ..params import PARAMS
 from . import identify
 from .model_compare import compare_stage2
-from .profile import E_E_MODEL_REL_ERROR, VALLEY_RESTART_DROP, e_e_error, profile_interval
+from .profile import (E_E_MODEL_REL_ERROR, VALLEY_RESTART_DROP, e_e_error, p_model_error,
+                      profile_interval)
 from .results import CurveData, ParamResult
 
 NAMES = ("t_c", "N", "p", "E_e")
@@ -357,6 +358,10 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                         f"chi-square {entry['chi2_drop']:.3g} lower): restarted there, "
                         f"chi-square {chi2:.6g} -> {chi2_new:.6g}",))
         warnings.extend(warn)
+    p_entry = None                         # the Stage III model error, carried to p
+    if "p" in free and model_rel_error and coords["p"].scale == "log":
+        i_p = free.index("p")
+        se_t[i_p], p_entry = p_model_error(resid_q, qbest, best, se_t[i_p])
     # determined combinations
     combos, combo_out = {}, {}
     if "p" in free and "E_e" in free:
@@ -366,7 +371,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         combo_out["p|E_e"] = cb
         combos[frozenset({"p", "E_e"})] = (f"{cb['expression']} = {cb['value']:.4g} "
                                             f"(+-{100 * cb['relative_stderr']:.2g} %)")
-    k3 = _stage3_stiffness(model, physical, qbest, free, d, cov_q * scale)
+    k3 = identify.stage3_stiffness(model, physical, qbest, free, d, cov_q * scale)
     if k3 is not None:
         combo_out["stage3_stiffness"] = k3
         for key in list(combos):
@@ -427,6 +432,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
            "nfev": int(sum(r[2].nfev for r in runs)), "noise": noise, "error_scale": scale,
            "model_rel_error": model_rel_error,
            "E_e_model_rel_error": E_E_MODEL_REL_ERROR if model_rel_error else 0.0,
+           "p_model_error": p_entry,
            "systematic": sys_out,
            "stage2_peak_snr": snr2,
            "starts": [{"chisqr": r[0], "q": {n: float(r[2].params[n].value) for n in free}}
@@ -496,23 +502,6 @@ def _joint_dl_entry(best, se, decay, coord, noise) -> dict:
             "noise": noise, "snr": a / noise,
             "equation": "A exp(-h/lambda_D), h = separation before the fitted contact; A after "
                         "it (superposition)"}
-
-
-def _stage3_stiffness(model, physical, qbest, free, d, cov_q):
-    """Slope [N/m] of the fitted curve over the data beyond ``t_c``, with its error."""
-    best = physical(qbest)
-    sel = d + float(best.get("dx", 0.0)) > best["t_c"]      # beyond t_c in the model's depth
-    if sel.sum() < 3:
-        return None
-    ds = d[sel]
-
-    def slope(z):
-        y = np.asarray(model(physical(dict(zip(free, z))), ds), dtype=float)
-        return np.polyfit(ds, y, 1)[0]
-    z0 = np.array([qbest[n] for n in free])
-    val, se = identify.propagate(slope, z0, cov_q, rel_step=1e-5)
-    return {"value": val, "stderr": se, "unit": "N/m", "depth_range": [float(ds.min()),
-                                                                      float(ds.max())]}
 
 
 def _stage2_snr(model, best, d, noise):

@@ -299,8 +299,11 @@ def _fe_table(name, description, settings, reduction, axes, u, base, stage) -> F
 #: by 0.02 nm) and unpressurised; a run that stalls is redone with rezoning every 40 nm, then
 #: on the 8 nm capsule mesh (1 of the first 55 points stalled: N = 1e24 m^-3 in 86 mM at 262 nm).
 #: Session 8 rebuilt it with 7 R_t/t_c nodes (245 runs, 24 min on 2 workers; docs/surrogate.md)
-CAPSULE_T1_SETTINGS = {"geometry": "sphere", "mesh": "coarse", "steps": 40, "solver": "auto",
-                       "wall_limit": 600.0,
+#: Session 9: 15 more output depths over the run's last 15 % (compaction; with 40 uniform
+#: steps alone the last interval, v 0.965-0.99, put the table 2.5-2.9 % above an FE run that
+#: stops at v = 0.976), and the table's v nodes every 0.01 from 0.9.
+CAPSULE_T1_SETTINGS = {"geometry": "sphere", "mesh": "coarse", "steps": 40, "tail_steps": 15,
+                       "solver": "auto", "wall_limit": 600.0,
                        "retry": [{"rezone_every": 4e-8}, {"mesh": "default"}]}
 
 
@@ -318,7 +321,8 @@ def _fe_capsule_t1() -> ForwardModel:
             Axis("cv", 1e-6, 1.8e-2, 5, "log"),
             Axis("rt", 20e-9 / 600e-9, 20e-9 / 50e-9, 7, "log"))
     u = Axis.graded("v", np.concatenate([np.geomspace(0.025, 0.2, 6)[:-1],
-                                         np.linspace(0.2, 0.99, 30)]), "log")
+                                         np.linspace(0.2, 0.9, 27)[:-1],
+                                         np.linspace(0.9, 0.99, 10)]), "log")
     return _fe_table("fe-capsule-t1", "Stage II table at Table 1's tip: the capsule on a "
                      "rigid sphere (sphere FE scene, E_e = 100 GPa, p = 0) up to the film, "
                      "in N v_w, c0 v_w, R_t/t_c", CAPSULE_T1_SETTINGS,

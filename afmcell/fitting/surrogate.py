@@ -119,17 +119,25 @@ class Axis:
         t = np.asarray(t, dtype=float)
         return 10.0 ** t if self.scale == "log" else t
 
+    def _cached(self, key, make):
+        """A derived constant of the (frozen) axis, computed once."""
+        out = self.__dict__.get(key)
+        if out is None:
+            out = make()
+            object.__setattr__(self, key, out)
+        return out
+
     @property
     def t_lo(self) -> float:
-        return float(self.t(self.lo))
+        return self._cached("_t_lo", lambda: float(self.t(self.lo)))
 
     @property
     def t_hi(self) -> float:
-        return float(self.t(self.hi))
+        return self._cached("_t_hi", lambda: float(self.t(self.hi)))
 
     @property
     def h(self) -> float:
-        return (self.t_hi - self.t_lo) / (self.n - 1)
+        return self._cached("_h", lambda: (self.t_hi - self.t_lo) / (self.n - 1))
 
     def _nodes_list(self) -> list:
         cache = self.__dict__.get("_nodes_cache")
@@ -244,7 +252,7 @@ def _stencil(t, axis: "Axis", order: int):
             w = np.stack([-f1 * f2 * f3 / 6.0, f * f2 * f3 / 2.0, -f * f1 * f3 / 2.0,
                           f * f1 * f2 / 6.0], axis=1)
         return i0[:, None] + np.arange(s)[None, :], w
-    nodes = axis.nodes_t()
+    nodes = axis._cached("_nodes_arr", axis.nodes_t)         # read only
     cell = np.minimum(np.searchsorted(nodes, t, side="right") - 1, n - 2)
     i0 = np.minimum(np.maximum(cell - axis.shift(order), 0), n - s)
     idx = i0[:, None] + np.arange(s)[None, :]
@@ -335,6 +343,10 @@ class Surrogate:
     def u_nodes(self) -> np.ndarray:
         return self.u_axis.nodes()
 
+    def _u_nodes_ro(self) -> np.ndarray:
+        """:attr:`u_nodes`, computed once (not to be written to)."""
+        return self.u_axis._cached("_nodes_nat", self.u_axis.nodes)
+
     def with_method(self, method: str) -> "Surrogate":
         return Surrogate(self.axes, self.u_axis, self.table, self.reduction, dict(self.base_params),
                          self.value, method, dict(self.stages), dict(self.meta))
@@ -409,14 +421,14 @@ class Surrogate:
                 out[below] = v[0] + slope * (np.log10(u[below]) - tn[0])
             else:
                 phi0, phi1 = (np.exp(v[:2]) if self.value == "log" else v[:2])
-                u0, u1 = self.u_nodes[:2]
+                u0, u1 = self._u_nodes_ro()[:2]
                 lin = phi0 + (phi1 - phi0) / (u1 - u0) * (u[below] - u0)
                 out[below] = np.log(np.maximum(lin, 1e-300)) if self.value == "log" else lin
         phi = np.exp(out) if self.value == "log" else out
         phi[u <= 0] = 0.0
         self.last_extrapolated = bool(above.any() or below.any())
         if above.any():                                     # linear in force beyond the table
-            un = self.u_nodes
+            un = self._u_nodes_ro()
             p1, p2 = (np.exp(v[-2:]) if self.value == "log" else v[-2:])
             phi[above] = p2 + (p2 - p1) / (un[-1] - un[-2]) * (u[above] - un[-1])
         return fs * phi

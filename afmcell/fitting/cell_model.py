@@ -48,7 +48,7 @@ import numpy as np
 from ..errors import ParameterError
 from ..fe.scenes import contact_radius
 from ..physics.composite_wall import gel_layer_moduli, wall_stiffening
-from .surrogate_cell import _loglog, check_envelope, force_from_series
+from .surrogate_cell import _linspace, _loglog, _loglog_asc, check_envelope, force_from_series
 
 CAPSULE_LABEL = "capsule: FE table (capsule on a rigid sphere, fe-capsule-t1)"
 ENVELOPE_TABLE = "envelope_fe_t1.npz"
@@ -71,6 +71,8 @@ CAPSULE_SCALE_ERROR = 0.014
 #: error a force scale cannot carry (it moves t_c where the contact is not resolved)
 CAPSULE_TILT_ERROR = 0.018
 CAPSULE_FORWARD = "fe-capsule-t1"
+#: the parameters the capsule table is read at (CapsuleFilmReduction.reduce)
+_CAPSULE_KEYS = ("N", "c0", "R_t", "t_c", "v_w", "T")
 
 
 def envelope_table_path():
@@ -152,6 +154,9 @@ class CellModel:
         # curve as it was, a step in t_c or N the envelope's); keyed by everything the tables
         # are evaluated at, so a hit returns the very array the table would give
         self._memo_cap, self._memo_env = _Memo(), _Memo()
+        # the same for the gel's moduli (a function of N) and the wall's stiffening
+        self._memo_gel, self._memo_wall = _Memo(), _Memo()
+        self._ramp = np.arange(n, dtype=float)            # for _linspace
         cv = self.c0 * float(self.base["v_w"])
         ax = {a.name: a for a in self.capsule.axes}["cv"]
         if not (ax.lo * (1 - 1e-9) <= cv <= ax.hi * (1 + 1e-9)):
@@ -166,6 +171,32 @@ class CellModel:
         the table's systematic error (:data:`CAPSULE_SCALE_ERROR`,
         :data:`CAPSULE_TILT_ERROR`)."""
         p = {**self.base, **params}
+        # keyed by what the table is read at (before the pull onto its edge), so a hit is the
+        # very array the table would give: (force, t_c - h_f, t_c after the pull, all F > 0)
+        key = tuple(float(p[k]) for k in _CAPSULE_KEYS)
+        F, ds, t_c, all_kept = self._memo_cap.get(key, lambda: self._capsule_table(p))
+        scale = float(p.get("capsule_scale", 1.0))
+        if scale != 1.0:       # the table's force scale as a nuisance (CAPSULE_SCALE_ERROR)
+            F, all_kept = F * scale, False
+        tilt = float(p.get("capsule_tilt", 0.0))
+        if tilt:      # and its tilt along the depth: (d/d_max)^tilt ~ 1 + tilt ln(d/d_max)
+            F, all_kept = F * self._v_unit ** tilt, False
+        # turgor stretches the envelope and thins the capsule bonded on it: the full FE's
+        # II -> III onset comes earlier by THIN_S t_c s + THIN_0 (s = p R/(E_e t_e))
+        s_t = (float(p.get("p", 0.0)) * float(p.get("R", 0.0))
+               / (float(p.get("E_e", 1.0)) * float(p.get("t_e", 1.0))))
+        ds_eff = ds - THIN_S * t_c * s_t - THIN_0
+        if not ds_eff > 0.5 * ds:
+            raise ParameterError(f"turgor strain p R/(E_e t_e) = {s_t:.3g}: the capsule "
+                                 "thinning correction is outside its measured range")
+        d_c = self._v_unit * ds_eff
+        if all_kept:                    # the table's own (read-only) array, every F > 0
+            return d_c, F, ds_eff
+        keep = (F > 0) & np.isfinite(F)
+        return d_c[keep], F[keep], ds_eff
+
+    def _capsule_table(self, p: dict):
+        """The capsule table's force on ``_v_unit (t_c - h_f)`` (:meth:`capsule_curve`)."""
         try:
             coords, _, ds = self.capsule.reduction.reduce(p)
             p = self._onto_edge(p, coords)
@@ -175,26 +206,9 @@ class CellModel:
             raise ParameterError(f"t_c = {float(p['t_c']):.4g} m, N = {float(p['N']):.4g} "
                                  f"m^-3 with a {self.R_t * 1e9:.3g} nm tip: outside the "
                                  f"capsule table ({err})") from None
-        F = self._memo_cap.get((*coords.values(), fs, ds),
-                               lambda: np.asarray(self.capsule.force(p, self._v_unit * ds),
-                                                  dtype=float))
-        scale = float(p.get("capsule_scale", 1.0))
-        if scale != 1.0:       # the table's force scale as a nuisance (CAPSULE_SCALE_ERROR)
-            F = F * scale
-        tilt = float(p.get("capsule_tilt", 0.0))
-        if tilt:      # and its tilt along the depth: (d/d_max)^tilt ~ 1 + tilt ln(d/d_max)
-            F = F * self._v_unit ** tilt
-        # turgor stretches the envelope and thins the capsule bonded on it: the full FE's
-        # II -> III onset comes earlier by THIN_S t_c s + THIN_0 (s = p R/(E_e t_e))
-        s_t = (float(p.get("p", 0.0)) * float(p.get("R", 0.0))
-               / (float(p.get("E_e", 1.0)) * float(p.get("t_e", 1.0))))
-        ds_eff = ds - THIN_S * float(p["t_c"]) * s_t - THIN_0
-        if not ds_eff > 0.5 * ds:
-            raise ParameterError(f"turgor strain p R/(E_e t_e) = {s_t:.3g}: the capsule "
-                                 "thinning correction is outside its measured range")
-        d_c = self._v_unit * ds_eff
-        keep = (F > 0) & np.isfinite(F)
-        return d_c[keep], F[keep], ds_eff
+        F = np.asarray(self.capsule.force(p, self._v_unit * ds), dtype=float)
+        F.flags.writeable = False
+        return F, ds, float(p["t_c"]), bool(np.all((F > 0) & np.isfinite(F)))
 
     def _onto_edge(self, p: dict, coords: Mapping) -> dict:
         """``N`` and ``t_c`` pulled back onto the capsule table's edge when a finite-difference
@@ -234,14 +248,18 @@ class CellModel:
             return {"K_II": 1.0, "K_III": 1.0}
         if d_compact is None:
             d_compact = self.capsule_curve(p)[2]
-        E_c, nu_c = gel_layer_moduli(p["N"], self.c0, chi=p["chi"], z0=p["z0"], C0=p["C0"],
-                                     v_w=p["v_w"], T=p["T"])
+        gel = (p["N"], self.c0, p["chi"], p["z0"], p["C0"], p["v_w"], p["T"])
+        E_c, nu_c = self._memo_gel.get(gel, lambda: gel_layer_moduli(
+            p["N"], self.c0, chi=p["chi"], z0=p["z0"], C0=p["C0"], v_w=p["v_w"], T=p["T"]))
         args = (float(p["p"]), float(p["R"]) - 0.5 * float(p["t_e"]), float(p["E_e"]),
                 float(p["t_e"]), float(p["nu"]), E_c, float(p["t_c"]), nu_c)
         a = contact_radius(float(d_compact), self.R_t, self.half_angle)
-        w2, w3 = wall_stiffening(*args), wall_stiffening(*args, hole_radius=a)
-        return {"K_II": w2["K"], "K_III": w3["K"], "E_c": E_c, "nu_c": nu_c,
-                "hole_radius": a, "bending_length": w2["ell"], "phi": w3["phi"]}
+
+        def stiffening():
+            w2, w3 = wall_stiffening(*args), wall_stiffening(*args, hole_radius=a)
+            return {"K_II": w2["K"], "K_III": w3["K"], "E_c": E_c, "nu_c": nu_c,
+                    "hole_radius": a, "bending_length": w2["ell"], "phi": w3["phi"]}
+        return dict(self._memo_wall.get((*args, a), stiffening))
 
     def _envelope_on(self, p: dict, g: np.ndarray) -> np.ndarray:
         """The envelope table's force on the grid ``g`` (``top * _g_unit``), kept (_Memo)."""
@@ -262,23 +280,25 @@ class CellModel:
         lfc, ldc = np.log(Fc), np.log(dc)
         lF_c = float(lfc[-1])
         l2 = np.log(k2 * Fe)
-        gb, l3 = g, np.log(k3 * Fe)
+        lg = np.log(g)
+        gb, l3, lgb = g, np.log(k3 * Fe), lg
         for _ in range(6):   # the compacted stage must reach dtop beyond w(F_c/K_III)
             if not self.coupling or lF_c >= l2[-1] or (l3[-1] > lF_c and gb[-1] - math.exp(
-                    float(_loglog(np.array([lF_c]), l3, np.log(gb))[0])) >= dtop):
+                    float(_loglog(np.array([lF_c]), l3, lgb)[0])) >= dtop):
                 break
             gb = 4.0 * gb
             l3 = np.log(k3 * self._envelope_on(p, gb))
+            lgb = np.log(gb)
         top = l2[-1] if lF_c >= l2[-1] else l3[-1]
-        lF = np.linspace(math.log(min(k2 * Fe[0], Fc[0])), top, self.n)
+        lF = _linspace(math.log(min(k2 * Fe[0], Fc[0])), top, self._ramp)
         lFm = np.minimum(lF, lF_c)
-        lgb = np.log(gb)
-        w2 = np.exp(_loglog(lFm, l2, np.log(g)))
-        w3 = np.exp(_loglog(lF, l3, lgb))
-        d_env = w2 + w3 - np.exp(_loglog(lFm, l3, lgb))
-        d_cap = np.exp(_loglog(lF, lfc, ldc))
-        d_cap = np.where(lF > lF_c, dmax, d_cap)       # compacted: no more depth
-        return lF, d_env, d_cap, np.where(lF > lF_c, w3, w2)   # the last: where w is read
+        w2 = np.exp(_loglog_asc(lFm, l2, lg))
+        w3 = np.exp(_loglog_asc(lF, l3, lgb))
+        d_env = w2 + w3 - np.exp(_loglog_asc(lFm, l3, lgb))
+        d_cap = np.exp(_loglog_asc(lF, lfc, ldc))
+        beyond = lF > lF_c
+        d_cap = np.where(beyond, dmax, d_cap)       # compacted: no more depth
+        return lF, d_env, d_cap, np.where(beyond, w3, w2)   # the last: where w is read
 
     def __call__(self, params: Mapping, depth) -> np.ndarray:
         p = self._clamped(params)
@@ -359,15 +379,14 @@ class _CapsuleOnSpring:
 
     def __init__(self, family: "CapsuleFEFamily", t_c: float, k_e: float):
         self.family, self.t_c, self.k_e = family, float(t_c), float(k_e)
-        prm = {"t_c": self.t_c, "N": family.N}
-        self._dc, self._fc, self._dmax = family.model.capsule_curve(prm)
+        self._dc, self._fc, self._dmax, self._lfc, self._ldc = family._capsule_at(self.t_c)
 
     def force(self, indentation) -> np.ndarray:
         d = np.asarray(indentation, dtype=float)
-        lf_c, ld_c = np.log(self._fc), np.log(self._dc)
+        lf_c, ld_c = self._lfc, self._ldc
         f_hi = max(float(self._fc[-1]), 1e-12) * 1e6 + self.k_e * float(np.max(d, initial=0))
-        lF = np.linspace(lf_c[0], math.log(f_hi), 600)
-        d_cap = np.where(lF > lf_c[-1], self._dmax, np.exp(_loglog(lF, lf_c, ld_c)))
+        lF = _linspace(lf_c[0], math.log(f_hi), self.family._ramp)
+        d_cap = np.where(lF > lf_c[-1], self._dmax, np.exp(_loglog_asc(lF, lf_c, ld_c)))
         return force_from_series(d, lF, d_cap + np.exp(lF) / self.k_e)
 
     def stage3_onset(self) -> float:
@@ -394,6 +413,14 @@ class CapsuleFEFamily:
         self.N = float(N if N is not None else PARAMS["N"].default)
         self.source = source
         self.model = CellModel(c0=self.c0, R_t=self.R_t, half_angle=self.half_angle)
+        self._memo, self._ramp = _Memo(), np.arange(600, dtype=float)
+
+    def _capsule_at(self, t_c: float):
+        """The capsule's curve at ``t_c`` (and its logs), kept for the fit's next steps."""
+        def curve():
+            dc, fc, dmax = self.model.capsule_curve({"t_c": t_c, "N": self.N})
+            return dc, fc, dmax, np.log(fc), np.log(dc)
+        return self._memo.get(t_c, curve)
 
     def make(self, *, t_c: float, k_e: float) -> _CapsuleOnSpring:
         return _CapsuleOnSpring(self, t_c, k_e)

@@ -406,13 +406,13 @@ def force_from_series(depth, lF, d_tot, *, strict: bool = False) -> np.ndarray:
 
     ``strict``: a depth beyond the sampled range is an error (else it is extrapolated flat)."""
     depth = np.asarray(depth, dtype=float)
-    if np.any(np.diff(d_tot) <= 0):
+    if (np.subtract(d_tot[1:], d_tot[:-1]) <= 0).any():       # np.diff(d_tot) <= 0
         raise ConvergenceError("series composition: depth not increasing with force",
                                reason="non-monotone response")
     out = np.zeros_like(depth)
     pos = depth > 0
-    kw = {"left": -np.inf, "right": np.nan} if strict else {}
-    out[pos] = np.exp(np.interp(np.log(depth[pos]), np.log(d_tot), lF, **kw))
+    lo, hi = (-np.inf, np.nan) if strict else (None, None)
+    out[pos] = np.exp(_interp(np.log(depth[pos]), np.log(d_tot), lF, lo, hi))
     if strict and np.any(np.isnan(out)):
         raise ConvergenceError("series composition: depth beyond the sampled range",
                                reason="out of range")
@@ -426,6 +426,38 @@ def _loglog(x, xp, yp):
     low = x < xp[0]
     if low.any():
         y[low] = yp[0] + (yp[1] - yp[0]) / (xp[1] - xp[0]) * (x[low] - xp[0])
+    return y
+
+
+try:        # np.interp's compiled core for float data (the same result, without its wrapper)
+    from numpy._core.multiarray import interp as _interp
+except ImportError:                                             # pragma: no cover
+    def _interp(x, xp, fp, left=None, right=None):
+        return np.interp(x, xp, fp, left, right)
+
+
+def _loglog_asc(x, xp, yp):
+    """:func:`_loglog` (the same numbers) for an ascending ``x`` (a log-force grid): the
+    points below ``xp[0]`` are a leading slice."""
+    if not (x[0] <= x[-1] and xp[0] == xp[0]):
+        return _loglog(x, xp, yp)
+    y = _interp(x, xp, yp)
+    k = int(np.searchsorted(x, xp[0]))
+    if k:
+        y[:k] = yp[0] + (yp[1] - yp[0]) / (xp[1] - xp[0]) * (x[:k] - xp[0])
+    return y
+
+
+def _linspace(start: float, stop: float, ramp: np.ndarray) -> np.ndarray:
+    """``np.linspace(start, stop, ramp.size)`` (the same numbers, without its wrapper) for
+    finite ends; ``ramp`` is ``np.arange(n, dtype=float)``."""
+    n = ramp.size
+    step = (stop - start) / (n - 1) if n > 1 else 0.0
+    if not (math.isfinite(start) and math.isfinite(stop) and step != 0.0 and n > 1):
+        return np.linspace(start, stop, n)
+    y = ramp * step
+    y += start
+    y[-1] = stop
     return y
 
 #: the physical box of issue 6 (``p`` from 1 kPa: log axes cannot hold 0)

@@ -157,6 +157,7 @@ class CellModel:
         # the same for the gel's moduli (a function of N) and the wall's stiffening
         self._memo_gel, self._memo_wall = _Memo(), _Memo()
         self._ramp = np.arange(n, dtype=float)            # for _linspace
+        self._memo_depth = _Memo()
         cv = self.c0 * float(self.base["v_w"])
         ax = {a.name: a for a in self.capsule.axes}["cv"]
         if not (ax.lo * (1 - 1e-9) <= cv <= ax.hi * (1 + 1e-9)):
@@ -262,9 +263,10 @@ class CellModel:
         return dict(self._memo_wall.get((*args, a), stiffening))
 
     def _envelope_on(self, p: dict, g: np.ndarray) -> np.ndarray:
-        """The envelope table's force on the grid ``g`` (``top * _g_unit``), kept (_Memo)."""
-        ce, fe, de = self.envelope.reduction.reduce(p)
-        return self._memo_env.get((*ce.values(), fe, de, float(g[-1])),
+        """The envelope table's force on the grid ``g`` (``top * _g_unit``), kept (_Memo) by
+        what the table is read at (EnvelopeStrainReduction.reduce) and the grid's end."""
+        key = (p["E_e"], p["t_e"], p["R"], p["nu"], p["p"], float(g[-1]))
+        return self._memo_env.get(tuple(map(float, key)),
                                   lambda: check_envelope(self.envelope.force(p, g)))
 
     def _compose(self, p: dict, dtop: float):
@@ -284,7 +286,7 @@ class CellModel:
         gb, l3, lgb = g, np.log(k3 * Fe), lg
         for _ in range(6):   # the compacted stage must reach dtop beyond w(F_c/K_III)
             if not self.coupling or lF_c >= l2[-1] or (l3[-1] > lF_c and gb[-1] - math.exp(
-                    float(_loglog(np.array([lF_c]), l3, lgb)[0])) >= dtop):
+                    _loglog_at(lF_c, l3, lgb)) >= dtop):
                 break
             gb = 4.0 * gb
             l3 = np.log(k3 * self._envelope_on(p, gb))
@@ -303,8 +305,16 @@ class CellModel:
     def __call__(self, params: Mapping, depth) -> np.ndarray:
         p = self._clamped(params)
         depth = np.asarray(depth, dtype=float)
-        lF, d_env, d_cap, _ = self._compose(p, float(max(depth.max(), 1e-9)))
-        return force_from_series(depth, lF, d_env + d_cap)
+        top, at = self._depths(depth)
+        lF, d_env, d_cap, _ = self._compose(p, top)
+        return force_from_series(depth, lF, d_env + d_cap, at=at)
+
+    def _depths(self, depth: np.ndarray):
+        """The deepest point (at least 1 nm) and ``(depth > 0, log of those)``, kept."""
+        def make():
+            pos = depth > 0
+            return float(max(depth.max(), 1e-9)), (pos, np.log(depth[pos]))
+        return self._memo_depth.get((depth.shape, depth.tobytes()), make)
 
     def envelope_depth(self, params: Mapping, depth) -> np.ndarray:
         """The envelope table's deflection read at the model's force (to flag a fit that uses
@@ -333,6 +343,13 @@ class CellModel:
                                 "two-layer plate, Vella's sphere)" if self.coupling else
                                 "series: d = d_capsule(F) + d_envelope(F)"),
                 "c0": self.c0, "R_t": self.R_t, "half_angle": self.half_angle}
+
+
+def _loglog_at(x: float, xp, yp) -> float:
+    """``_loglog`` at one point (the same number)."""
+    if x < xp[0]:
+        return float(yp[0] + (yp[1] - yp[0]) / (xp[1] - xp[0]) * (x - xp[0]))
+    return float(np.interp(x, xp, yp))
 
 
 def run_params(cell: Mapping, spec: Mapping) -> dict:

@@ -35,7 +35,6 @@ evaluation time) are in :mod:`afmcell.fitting.surrogate_store`.
 
 from __future__ import annotations
 
-import bisect
 import functools
 import itertools
 import math
@@ -46,6 +45,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from ..errors import AfmcellError, ConvergenceError, ParameterError
+from ._lagrange import _stencil, _stencil_scalar
 
 FORMAT = "afmcell.surrogate"
 FORMAT_VERSION = 1
@@ -235,67 +235,7 @@ class Reduction:
 
 
 # --------------------------------------------------------------------------- interpolation
-
-def _stencil(t, axis: "Axis", order: int):
-    """Node indices ``(m, order+1)`` and Lagrange weights of transformed points ``t``."""
-    t = np.atleast_1d(np.asarray(t, dtype=float))
-    s = order + 1
-    n = axis.n
-    if axis.uniform:
-        xi = (t - axis.t_lo) / axis.h
-        i0 = np.minimum(np.maximum(np.floor(xi).astype(np.int64) - axis.shift(order), 0), n - s)
-        f = xi - i0
-        if order == 1:
-            w = np.stack([1.0 - f, f], axis=1)
-        else:                                    # 4-point Lagrange on nodes 0, 1, 2, 3
-            f1, f2, f3 = f - 1.0, f - 2.0, f - 3.0
-            w = np.stack([-f1 * f2 * f3 / 6.0, f * f2 * f3 / 2.0, -f * f1 * f3 / 2.0,
-                          f * f1 * f2 / 6.0], axis=1)
-        return i0[:, None] + np.arange(s)[None, :], w
-    nodes = axis._cached("_nodes_arr", axis.nodes_t)         # read only
-    cell = np.minimum(np.searchsorted(nodes, t, side="right") - 1, n - 2)
-    i0 = np.minimum(np.maximum(cell - axis.shift(order), 0), n - s)
-    idx = i0[:, None] + np.arange(s)[None, :]
-    d = t[:, None] - nodes[idx]                                 # (q, s): t - x_m
-    if s == 2:
-        num = np.stack([d[:, 1], d[:, 0]], axis=1)
-    else:                                                       # prod over m != j of d_m
-        a, b = d[:, 0] * d[:, 1], d[:, 2] * d[:, 3]
-        num = np.stack([d[:, 1] * b, d[:, 0] * b, a * d[:, 3], a * d[:, 2]], axis=1)
-    return idx, num / axis._denominators(s)[i0]
-
-
-def _stencil_scalar(t: float, axis: "Axis", order: int):
-    """:func:`_stencil` for one point in plain floats (the per-curve hot path)."""
-    s = order + 1
-    n = axis.n
-    if axis.uniform:
-        xi = (t - axis.t_lo) / axis.h
-        i0 = min(max(math.floor(xi) - axis.shift(order), 0), n - s)
-        f = xi - i0
-        if order == 1:
-            return i0, np.array([1.0 - f, f])
-        f1, f2, f3 = f - 1.0, f - 2.0, f - 3.0
-        return i0, np.array([-f1 * f2 * f3 / 6.0, f * f2 * f3 / 2.0, -f * f1 * f3 / 2.0,
-                             f * f1 * f2 / 6.0])
-    nodes = axis._nodes_list()
-    cell = min(bisect.bisect_right(nodes, t) - 1, n - 2)
-    i0 = min(max(cell - axis.shift(order), 0), n - s)
-    x = nodes[i0:i0 + s]
-    w = []
-    for j in range(s):
-        p = 1.0
-        for m in range(s):
-            if m != j:
-                p *= (t - x[m]) / (x[j] - x[m])
-        w.append(p)
-    return i0, np.array(w)
-
-
-def _interp_last(vals, t, axis: "Axis", order: int):
-    """Interpolate ``vals[..., n]`` (nodes of ``axis``) at transformed points ``t``."""
-    idx, w = _stencil(t, axis, order)
-    return np.einsum("qs,...qs->...q", w, vals[..., idx])
+# (the stencils: afmcell/fitting/_lagrange.py)
 
 
 # --------------------------------------------------------------------------- the surrogate
@@ -370,12 +310,18 @@ class Surrogate:
         m, k = T.shape
         if k != len(self.axes):
             raise ParameterError(f"expected {len(self.axes)} coordinates, got {k}")
-        if m == 1:                                   # one curve: the fit's hot path
+        if m == 1:          # one curve: the fit's hot path; the stencil's leading axes kept
+            memo, ts = self.__dict__.setdefault("_memo_w", {}), tuple(map(float, T[0]))
             base, w = 0, np.ones(1)
             for i, a in enumerate(self.axes):
-                i0, wi = _stencil_scalar(float(T[0, i]), a, self.order)
-                base += i0 * int(self._strides[i])
-                w = np.multiply.outer(w, wi).ravel()
+                hit = memo.get(ts[:i + 1])
+                if hit is None:
+                    i0, wi = _stencil_scalar(ts[i], a, self.order)
+                    hit = memo[ts[:i + 1]] = (base + i0 * int(self._strides[i]),
+                                              np.multiply.outer(w, wi).ravel())
+                    if len(memo) > 32:
+                        memo.pop(next(iter(memo)))
+                base, w = hit
             return (w @ self._flat[base + self._offsets])[None, :]
         flat = np.zeros((m, 1), dtype=np.int64)
         wts = np.ones((m, 1))
@@ -390,8 +336,16 @@ class Surrogate:
         return out
 
     def _phi_nodes(self, params: Mapping):
+        """The table's curve on the ``u`` nodes (kept for the last few coordinates: a fit's
+        step in a parameter the reduction does not read repeats them), its scales."""
         coords, fs, ds = self.reduction.reduce(params)
-        v = self.reduced_curves(self.coords_t(coords)[None, :])[0]
+        memo, key = self.__dict__.setdefault("_memo_v", {}), tuple(coords.values())
+        v = memo.get(key)
+        if v is None:
+            v = memo[key] = self.reduced_curves(self.coords_t(coords)[None, :])[0]
+            v.flags.writeable = False
+            if len(memo) > 8:
+                memo.pop(next(iter(memo)))
         return v, fs, ds
 
     def curve(self, params: Mapping):
@@ -406,32 +360,47 @@ class Surrogate:
         argument is a force and the result a depth."""
         v, fs, ds = self._phi_nodes(params)
         depth = np.asarray(depth, dtype=float)
-        u = depth / ds
+        u, inside, idx, w, below, lb, above, ua, zero = self._at_depths(depth, ds)
         out = np.zeros_like(u)
         a = self.u_axis
-        inside = (u >= a.lo) & (u <= a.hi)
-        below = (u > 0) & (u < a.lo)
-        above = u > a.hi
         tn = self._u_nodes_t
-        if inside.any():
-            out[inside] = _interp_last(v, a.t(u[inside]), a, self.order)
-        if below.any():
+        if idx is not None:
+            out[inside] = np.einsum("qs,...qs->...q", w, v[..., idx])     # Lagrange in u
+        if below is not None:
             if a.scale == "log" and self.value == "log":     # power law through the first 2 nodes
                 slope = (v[1] - v[0]) / (tn[1] - tn[0])
-                out[below] = v[0] + slope * (np.log10(u[below]) - tn[0])
+                out[below] = v[0] + slope * lb
             else:
                 phi0, phi1 = (np.exp(v[:2]) if self.value == "log" else v[:2])
                 u0, u1 = self._u_nodes_ro()[:2]
                 lin = phi0 + (phi1 - phi0) / (u1 - u0) * (u[below] - u0)
                 out[below] = np.log(np.maximum(lin, 1e-300)) if self.value == "log" else lin
         phi = np.exp(out) if self.value == "log" else out
-        phi[u <= 0] = 0.0
-        self.last_extrapolated = bool(above.any() or below.any())
-        if above.any():                                     # linear in force beyond the table
+        phi[zero] = 0.0
+        self.last_extrapolated = above is not None or below is not None
+        if above is not None:                               # linear in force beyond the table
             un = self._u_nodes_ro()
             p1, p2 = (np.exp(v[-2:]) if self.value == "log" else v[-2:])
-            phi[above] = p2 + (p2 - p1) / (un[-1] - un[-2]) * (u[above] - un[-1])
+            phi[above] = p2 + (p2 - p1) / (un[-1] - un[-2]) * ua
         return fs * phi
+
+    def _at_depths(self, depth: np.ndarray, ds: float) -> tuple:
+        """What :meth:`force` needs of ``u = depth / ds`` alone (masks, stencil, the
+        extrapolations' abscissae), kept for the last few ``(ds, depth)`` of a fit."""
+        memo = self.__dict__.setdefault("_memo_at", {})
+        key = (ds, depth.shape, depth.tobytes())
+        out = memo.get(key)
+        if out is None:
+            a, u = self.u_axis, depth / ds
+            inside, below, above = (u >= a.lo) & (u <= a.hi), (u > 0) & (u < a.lo), u > a.hi
+            idx, w = _stencil(a.t(u[inside]), a, self.order) if inside.any() else (None, None)
+            lb = np.log10(u[below]) - self._u_nodes_t[0] if below.any() else None
+            ua = u[above] - self._u_nodes_ro()[-1] if above.any() else None
+            out = memo[key] = (u, inside, idx, w, below if lb is not None else None, lb,
+                               above if ua is not None else None, ua, u <= 0)
+            if len(memo) > 8:
+                memo.pop(next(iter(memo)))
+        return out
 
     def box(self) -> dict:
         return {a.name: (a.lo, a.hi, a.scale) for a in self.axes}

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import sys
 from typing import Callable, Mapping
 
 import numpy as np
@@ -144,8 +145,9 @@ def fe_capsule_depth(params: Mapping, force, *, depth_fraction: float = 0.99,
 
 
 def _fe_scenes():
-    try:
-        scenes = importlib.import_module("afmcell.fe.scenes")
+    try:        # (the module as imported, else import it: the film is read per evaluation)
+        scenes = sys.modules.get("afmcell.fe.scenes") or importlib.import_module(
+            "afmcell.fe.scenes")
     except ModuleNotFoundError:
         raise AfmcellError("the FE forward model is not available in this build "
                            "(afmcell.fe.scenes is missing)") from None
@@ -401,18 +403,20 @@ def check_envelope(Fe) -> np.ndarray:
     return Fe
 
 
-def force_from_series(depth, lF, d_tot, *, strict: bool = False) -> np.ndarray:
+def force_from_series(depth, lF, d_tot, *, strict: bool = False, at=None) -> np.ndarray:
     """Invert a series composition ``d_tot(ln F)`` at ``depth`` (0 where depth <= 0).
 
-    ``strict``: a depth beyond the sampled range is an error (else it is extrapolated flat)."""
+    ``strict``: a depth beyond the sampled range is an error (else it is extrapolated flat);
+    ``at``: ``(depth > 0, log(depth[depth > 0]))`` if known."""
     depth = np.asarray(depth, dtype=float)
     if (np.subtract(d_tot[1:], d_tot[:-1]) <= 0).any():       # np.diff(d_tot) <= 0
         raise ConvergenceError("series composition: depth not increasing with force",
                                reason="non-monotone response")
     out = np.zeros_like(depth)
-    pos = depth > 0
+    pos, ld = at if at is not None else (depth > 0, None)
     lo, hi = (-np.inf, np.nan) if strict else (None, None)
-    out[pos] = np.exp(_interp(np.log(depth[pos]), np.log(d_tot), lF, lo, hi))
+    out[pos] = np.exp(_interp(np.log(depth[pos]) if ld is None else ld, np.log(d_tot), lF,
+                              lo, hi))
     if strict and np.any(np.isnan(out)):
         raise ConvergenceError("series composition: depth beyond the sampled range",
                                reason="out of range")
@@ -442,7 +446,7 @@ def _loglog_asc(x, xp, yp):
     if not (x[0] <= x[-1] and xp[0] == xp[0]):
         return _loglog(x, xp, yp)
     y = _interp(x, xp, yp)
-    k = int(np.searchsorted(x, xp[0]))
+    k = int(x.searchsorted(xp[0]))
     if k:
         y[:k] = yp[0] + (yp[1] - yp[0]) / (xp[1] - xp[0]) * (x[:k] - xp[0])
     return y

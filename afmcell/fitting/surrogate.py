@@ -301,7 +301,8 @@ class Surrogate:
             if strict and not (a.lo - tol <= v <= a.hi + tol):
                 raise ParameterError(f"{a.name} = {v:g} is outside the surrogate box "
                                      f"[{a.lo:g}, {a.hi:g}]")
-            t[i] = float(a.t(min(max(v, a.lo), a.hi)))
+            v = min(max(v, a.lo), a.hi)
+            t[i] = float(np.log10(v)) if a.scale == "log" else v        # a.t(v)
         return t
 
     def reduced_curves(self, T) -> np.ndarray:

@@ -52,9 +52,9 @@ def fe_forward(params: Mapping, depth, *, geometry: str = "sphere", mesh="coarse
     fields = set(scenes.SceneSpec.__dataclass_fields__)
     phys = {k: float(v) for k, v in params.items() if k in fields and
             k not in ("geometry", "mesh", "solver", "depth", "steps", "wall_limit", "tail_steps")}
+    tail = {"tail_steps": int(tail_steps)} if tail_steps else {}     # (only when asked for)
     spec = scenes.SceneSpec(**phys, geometry=geometry, depth=dmax, steps=int(steps), mesh=mesh,
-                            solver=solver, wall_limit=float(wall_limit),
-                            tail_steps=int(tail_steps))
+                            solver=solver, wall_limit=float(wall_limit), **tail)
     attempts = [spec] + [spec.with_(**change) for change in retry]
     for k, attempt in enumerate(attempts):
         try:

@@ -185,6 +185,32 @@ def test_table_between_r_t_nodes_at_a_dense_capsule():
     assert _table_error(8.8e25 * vw, 1.6e24 * vw, 20.0 / 169.0) < 0.025
 
 
+COMPACTION_RUNS = Path(__file__).parent / "data" / "capsule_compaction_runs.npz"
+#: session 9 (docs/surrogate.md): at v >= 0.9, where the force >= 5 pN, the table built from
+#: the FE runs with 15 tail output depths is 0.73-1.21 % off these 4 held-out FE runs
+#: (themselves with the tail); the table from 40 uniform steps was 2.3-3.7 % off them
+COMPACTION_TOL = 0.015
+
+
+@pytest.mark.parametrize("i", [1, 14, 17, 20])
+def test_table_at_compaction_against_held_out_fe_runs(i):
+    """Held-out FE runs of ``surrogate check --seed 8`` (N 9e24-8.6e26, t_c 238-504 nm; the
+    fresh runs stored as they were made, with the shipped settings' tail), from v = 0.9 to
+    the last check depth (v = 0.985): the table within COMPACTION_TOL."""
+    from scipy.interpolate import PchipInterpolator
+    with np.load(COMPACTION_RUNS) as z:
+        nv, cv, rt = z[f"p{i}_coords"]
+        d_run, f_run = z[f"p{i}_depth"], z[f"p{i}_force"]
+    cap = load_capsule_table()
+    p = cap.reduction.expand({"Nv": nv, "cv": cv, "rt": rt}, cap.base_params)
+    d, v = cap.check_depths(p)
+    assert d.max() == pytest.approx(d_run.max(), rel=1e-9)      # the run ends at the last depth
+    f_fe = PchipInterpolator(d_run, f_run)(d)                  # as fe_forward interpolates
+    sel = (v >= 0.9) & (f_fe >= 5e-12)
+    assert sel.sum() >= 8
+    assert np.max(np.abs(cap.force(p, d[sel]) / f_fe[sel] - 1)) < COMPACTION_TOL
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("Nv,cv,rt", [(1e-6, 3e-6, 0.3), (1e-5, 5e-3, 0.06),
                                       (5e-7, 5e-5, 0.15),

@@ -371,7 +371,8 @@ def _stage2_errors(min_n=0.0):
 def test_capsule_tilt_error_is_the_measured_shape_error():
     """cell_model.CAPSULE_TILT_ERROR: the rms over the 41 stored runs at N >= 1e24 (Stage II
     above the noise) of the slope of each run's signed Stage II error against ln(d/d_III):
-    1.78 % per e-fold; the tilt acts as (d/d_max)^tilt on the capsule's force."""
+    1.97 % per e-fold with the session-9 table (1.78 % before); the tilt acts as
+    (d/d_max)^tilt on the capsule's force."""
     from afmcell.fitting.cell_model import CAPSULE_TILT_ERROR
     runs = _stage2_errors(min_n=1e24)
     slopes = [np.polyfit(x, e, 1)[0] for e, x in runs if len(x) >= 5]
@@ -388,7 +389,8 @@ def test_capsule_tilt_error_is_the_measured_shape_error():
 def test_capsule_scale_error_is_the_measured_systematic_error():
     """cell_model.CAPSULE_SCALE_ERROR, the prior the fit marginalises the capsule table's
     force scale with, is the rms over the stored full FE runs of each run's signed median
-    Stage II error (forces above 5 pN): 1.40 % on the 81 runs with the 7-node table. A table
+    Stage II error (forces above 5 pN): 1.08 % on the 81 runs with the session-9 table (1.40 %
+    with session 8's, which the tail's compaction moved by a quarter). A table
     or composition that moved it by a quarter fails here; and the scale acts on the force."""
     from afmcell.fitting.cell_model import CAPSULE_SCALE_ERROR
     med = [float(np.median(e)) for e, _ in _stage2_errors()]

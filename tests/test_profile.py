@@ -109,7 +109,7 @@ def test_p_model_error_is_the_least_squares_ratio_of_the_residual_derivatives():
     E_E_MODEL_REL_ERROR (in log10) in quadrature with its own error; a p that the residuals do
     not depend on leaves the error as it was."""
     import math
-    from afmcell.fitting.profile import E_E_MODEL_REL_ERROR, p_model_error
+    from afmcell.fitting.profile import E_E_MODEL_REL_ERROR, P_MODEL_REL_ERROR, p_model_error
     rng = np.random.default_rng(1)
     a, b, c = rng.normal(size=50), rng.normal(size=50), rng.normal(size=50)
     best = {"E_e": 1e8, "p": 5e4}
@@ -120,7 +120,12 @@ def test_p_model_error_is_the_least_squares_ratio_of_the_residual_derivatives():
     se, entry = p_model_error(resid, {}, best, 0.01)
     ratio = float(a @ b) / float(b @ b)
     assert entry["ratio_dlnp_dlnE_e"] == pytest.approx(ratio, rel=1e-6)
-    extra = abs(ratio) * E_E_MODEL_REL_ERROR / math.log(10)
+    extra = max(abs(ratio) * E_E_MODEL_REL_ERROR, P_MODEL_REL_ERROR) / math.log(10)
     assert se == pytest.approx(math.hypot(0.01, extra), rel=1e-6)
+    # a p that Stage III depends on 3x more strongly than on E_e: the measured floor decides
+    big = p_model_error(lambda q, extra: (a * math.log({**best, **extra}["E_e"])
+                                          + 3 * a * math.log({**best, **extra}["p"])), {}, best, 0.0)
+    assert big[1]["ratio_dlnp_dlnE_e"] == pytest.approx(1 / 3, rel=1e-6)
+    assert big[0] == pytest.approx(P_MODEL_REL_ERROR / math.log(10), rel=1e-9)
     flat = p_model_error(lambda q, extra: a * math.log({**best, **extra}["E_e"]), {}, best, 0.01)
     assert flat == (0.01, None)

@@ -200,6 +200,35 @@ def test_p_with_E_e_fixed_carries_the_stage3_model_error(cacl2):
     assert abs(res.best["p"] / cell_["p"] - 1) < 2 * rel
 
 
+@pytest.mark.slow
+def test_p_model_rel_error_is_the_measured_error_of_p_with_E_e_fixed():
+    """profile.P_MODEL_REL_ERROR: the rms relative error of p fitted with E_e fixed at the
+    truth over the 76 stored full FE runs of the two boxes (10.8 % over 68 fits with noise
+    seeds 5 and 6, docs/inversion.md session 9); here with seed 5 alone. A Stage III model
+    that moved it by a quarter fails here, and so does a p that is fitted on fewer than a
+    quarter of the runs. The intervals with it cover the truth at least as often as 68 %."""
+    from afmcell.fitting.profile import P_MODEL_REL_ERROR
+    from afmcell.fitting.synth_fe import load_runs
+    errs, covered = [], []
+    for name in ("fe_box_runs.npz", "fe_box_runs_highN.npz"):
+        for (cond, i), (cell_, run) in sorted(load_runs(ROOT / "tests" / "data" / name).items()):
+            model = CellModel(c0=float(run["spec"]["c0"]), R_t=20e-9, half_angle=HALF)
+            d, F, Fn, noise = _from_run(run, seed=5)
+            res = fit_stage23(d, Fn, model, noise=noise, starts=2, seed=2,
+                              fix={"E_e": cell_["E_e"]}, other_params={"R": cell_["R"]},
+                              model_rel_error=0.04, onset=_onset(run))
+            p = res.parameters["p"]
+            if p.status == "fitted":
+                errs.append(p.value / cell_["p"] - 1)
+                covered.append(abs(p.value - cell_["p"]) < p.stderr)
+    print(f"\np with E_e fixed: {len(errs)} fitted, rms error {math.sqrt(np.mean(np.square(errs))):.4f}, "
+          f"coverage {np.mean(covered):.2f}")
+    assert len(errs) >= 19, len(errs)
+    rms = math.sqrt(np.mean(np.square(errs)))
+    assert abs(rms / P_MODEL_REL_ERROR - 1) < 0.25, rms
+    assert np.mean(covered) >= 0.68, np.mean(covered)
+
+
 def test_a_short_stage3_does_not_separate_p_and_E_e(cacl2):
     """Stage III up to 1 nN only: the slope fixes one combination; p is flagged (the reason
     names the option that fixes it), never reported as precise."""

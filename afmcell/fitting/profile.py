@@ -39,6 +39,12 @@ VALLEY_RESTART_DROP = 0.1
 #: 330 FE-made curves E_e's errors have a floor of ~8 % at any stated error; 5 % brings both
 #: boxes' 68 % coverage into 60-76 % (docs/inversion.md, session 7)
 E_E_MODEL_REL_ERROR = 0.05
+#: the forward model's own error in ``p``, measured directly: the rms relative error of ``p``
+#: fitted with ``E_e`` fixed at the truth over the 76 stored full FE runs (tests/data
+#: fe_box_runs*.npz, 2 noise seeds; 68 fits where ``p`` was reported): 10.8 % (mean +9.5 %:
+#: the cell model's Stage III carries a bias into ``p``; docs/inversion.md, session 9). ``p``
+#: carries the larger of this and the ``E_e`` error carried to it (:func:`p_model_error`).
+P_MODEL_REL_ERROR = 0.11
 
 
 @dataclass(frozen=True)
@@ -417,9 +423,10 @@ def p_model_error(resid, q: Mapping, best: Mapping, se_log: float, *, h: float =
     weighted residuals best (least squares) is ``ratio`` times it, ``ratio = (g_E . g_p) /
     (g_p . g_p)`` with ``g`` the residuals' central differences in ``ln E_e`` and ``ln p``
     (``resid(q, extra)`` evaluates them with ``extra`` physical values; ``E_e`` may be fixed).
-    So ``p`` carries ``|ratio| E_E_MODEL_REL_ERROR`` in quadrature: at a small turgor strain,
-    where Stage III hardly depends on ``p``, a few % of model error in the slope is tens of %
-    of ``p`` (docs/inversion.md, session 9)."""
+    So ``p`` carries ``|ratio| E_E_MODEL_REL_ERROR`` in quadrature, or
+    :data:`P_MODEL_REL_ERROR` (``p``'s model error measured directly) where that is larger: at a
+    small turgor strain, where Stage III hardly depends on ``p``, a few % of model error in
+    the slope is tens of % of ``p`` (docs/inversion.md, session 9)."""
     def g(name):
         up = resid(q, {name: best[name] * math.exp(h)})
         down = resid(q, {name: best[name] * math.exp(-h)})
@@ -429,7 +436,9 @@ def p_model_error(resid, q: Mapping, best: Mapping, se_log: float, *, h: float =
     if not gg > 0 or not np.all(np.isfinite(g_e)) or not np.all(np.isfinite(g_p)):
         return float(se_log), None
     ratio = float(g_e @ g_p) / gg
-    extra = abs(ratio) * E_E_MODEL_REL_ERROR / LN10
+    extra = max(abs(ratio) * E_E_MODEL_REL_ERROR, P_MODEL_REL_ERROR) / LN10
     return float(math.hypot(se_log, extra)), {
         "ratio_dlnp_dlnE_e": ratio, "model_stderr_log10": extra,
-        "note": "the Stage III model error (E_e_model_rel_error) carried to p"}
+        "p_model_rel_error": P_MODEL_REL_ERROR,
+        "note": "the Stage III model error in p: the larger of E_e_model_rel_error carried to "
+                "p and p_model_rel_error"}

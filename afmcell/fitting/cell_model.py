@@ -48,7 +48,9 @@ import numpy as np
 from ..errors import ParameterError
 from ..fe.scenes import contact_radius
 from ..physics.composite_wall import gel_layer_moduli, wall_stiffening
-from .surrogate_cell import _linspace, _loglog, _loglog_asc, check_envelope, force_from_series
+from .surrogate import _Memo
+from .surrogate_cell import (_linspace, _loglog, _loglog_asc, _loglog_at, check_envelope,
+                             force_from_series)
 
 CAPSULE_LABEL = "capsule: FE table (capsule on a rigid sphere, fe-capsule-t1)"
 ENVELOPE_TABLE = "envelope_fe_t1.npz"
@@ -62,14 +64,15 @@ THIN_S, THIN_0 = 0.206, 0.38e-9
 #: of its force: the rms over the 81 stored full capsule-on-envelope FE runs (tests/data,
 #: sample_curves) of each run's signed median Stage II error where the force exceeds 5 pN
 #: (1.08 % with the session-9 table, 1.40 % before; docs/inversion.md sessions 8 and 9).
-#: The fit marginalises the scale with this prior
-#: (stage23 ``systematic``), so that N and t_c carry it instead of reading it as information.
+#: The fit marginalises the scale with this prior (stage23 ``systematic``), so that N and t_c
+#: carry it instead of reading it as information.
 CAPSULE_SCALE_ERROR = 0.011
 #: and the tilt of that error along the capsule's depth: the rms over the 41 stored runs at
 #: N >= 1e24 m^-3 (where Stage II stands above the noise) of the slope b of each run's signed
 #: Stage II error against ln(d/d_III), d_III the run's Stage III onset (1.97 % per e-fold
-#: with the session-9 table, 1.78 % before; docs/inversion.md sessions 8 and 9); the fit marginalises ``capsule_tilt`` with it, the shape
-#: error a force scale cannot carry (it moves t_c where the contact is not resolved)
+#: with the session-9 table, 1.78 % before; docs/inversion.md sessions 8 and 9); the fit
+#: marginalises ``capsule_tilt`` with it, the shape error a force scale cannot carry (it moves
+#: t_c where the contact is not resolved)
 CAPSULE_TILT_ERROR = 0.020
 CAPSULE_FORWARD = "fe-capsule-t1"
 #: the parameters the capsule table is read at (CapsuleFilmReduction.reduce)
@@ -103,21 +106,6 @@ def load_capsule_table(method: str = "cubic"):
     """The shipped Stage II table (hash and forward settings verified)."""
     from .surrogate_store import CAPSULE_T1_SETTINGS
     return _load(capsule_table_path, CAPSULE_FORWARD, CAPSULE_T1_SETTINGS, method)
-
-
-class _Memo:
-    """The last ``size`` results of a function of a hashable key (first in, first out)."""
-
-    def __init__(self, size: int = 8):
-        self.size, self._d = size, {}
-
-    def get(self, key, compute):
-        out = self._d.get(key)
-        if out is None:
-            out = self._d[key] = compute()
-            if len(self._d) > self.size:
-                self._d.pop(next(iter(self._d)))
-        return out
 
 
 class CellModel:
@@ -266,7 +254,7 @@ class CellModel:
     def _envelope_on(self, p: dict, g: np.ndarray) -> np.ndarray:
         """The envelope table's force on the grid ``g`` (``top * _g_unit``), kept (_Memo) by
         what the table is read at (EnvelopeStrainReduction.reduce) and the grid's end."""
-        key = (p["E_e"], p["t_e"], p["R"], p["nu"], p["p"], float(g[-1]))
+        key = (p["E_e"], p["t_e"], p["R"], p["nu"], p["p"], p["R_t"], float(g[-1]))
         return self._memo_env.get(tuple(map(float, key)),
                                   lambda: check_envelope(self.envelope.force(p, g)))
 
@@ -344,13 +332,6 @@ class CellModel:
                                 "two-layer plate, Vella's sphere)" if self.coupling else
                                 "series: d = d_capsule(F) + d_envelope(F)"),
                 "c0": self.c0, "R_t": self.R_t, "half_angle": self.half_angle}
-
-
-def _loglog_at(x: float, xp, yp) -> float:
-    """``_loglog`` at one point (the same number)."""
-    if x < xp[0]:
-        return float(yp[0] + (yp[1] - yp[0]) / (xp[1] - xp[0]) * (x - xp[0]))
-    return float(np.interp(x, xp, yp))
 
 
 def run_params(cell: Mapping, spec: Mapping) -> dict:

@@ -125,6 +125,13 @@ def covariance_from_jacobian(J, *, rcond: float = 1e-13) -> np.ndarray:
     return (V / np.maximum(w, floor)) @ V.T
 
 
+def extra_derivative(resid, q, name: str, x: float, h: float, *, log: bool = False):
+    """Central difference of the residuals ``resid(q, extra)`` in a physical value ``name``
+    given through ``extra``, about ``x`` (in ``ln x`` where ``log``), step ``h``."""
+    up, down = (x * math.exp(h), x * math.exp(-h)) if log else (x + h, x - h)
+    return (np.asarray(resid(q, {name: up})) - np.asarray(resid(q, {name: down}))) / (2.0 * h)
+
+
 def marginal_covariance(J, resid_q, qv, free, systematic):
     """``(cov_q, report)``: the covariance in ``q`` of the free parameters ``free`` (at ``qv``,
     Jacobian ``J`` of the residuals ``resid_q(q, extra=None)``), with each
@@ -139,8 +146,7 @@ def marginal_covariance(J, resid_q, qv, free, systematic):
     base = dict(zip(free, qv))
     h = 1e-3
     at = {n: (0.0 if n.endswith("_tilt") else 1.0) for n in names}     # the value as fitted
-    cols = [(resid_q(base, extra={n: at[n] + h}) - resid_q(base, extra={n: at[n] - h})) / (2 * h)
-            for n in names]
+    cols = [extra_derivative(resid_q, base, n, at[n], h) for n in names]
     k, m = J.shape[1], len(names)
     Ja = np.zeros((J.shape[0] + m, k + m))
     Ja[:J.shape[0], :k] = J

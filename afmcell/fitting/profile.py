@@ -27,7 +27,7 @@ import numpy as np
 import lmfit
 
 from ..errors import ParameterError
-from .identify import LN10, covariance_from_jacobian
+from .identify import LN10, covariance_from_jacobian, extra_derivative
 #: |r(p, E_e)| above which the Stage II/III fit reports ``E_e``'s error from
 #: :func:`valley_interval` instead of the Jacobian's linear marginal (docs/inversion.md)
 VALLEY_CORR = 0.99
@@ -427,11 +427,7 @@ def p_model_error(resid, q: Mapping, best: Mapping, se_log: float, *, h: float =
     :data:`P_MODEL_REL_ERROR` (``p``'s model error measured directly) where that is larger: at a
     small turgor strain, where Stage III hardly depends on ``p``, a few % of model error in
     the slope is tens of % of ``p`` (docs/inversion.md, session 9)."""
-    def g(name):
-        up = resid(q, {name: best[name] * math.exp(h)})
-        down = resid(q, {name: best[name] * math.exp(-h)})
-        return (np.asarray(up) - np.asarray(down)) / (2.0 * h)
-    g_e, g_p = g("E_e"), g("p")
+    g_e, g_p = (extra_derivative(resid, q, n, best[n], h, log=True) for n in ("E_e", "p"))
     gg = float(g_p @ g_p)
     if not gg > 0 or not np.all(np.isfinite(g_e)) or not np.all(np.isfinite(g_p)):
         return float(se_log), None

@@ -240,6 +240,21 @@ class Reduction:
 
 # --------------------------------------------------------------------------- the surrogate
 
+class _Memo:
+    """The last ``size`` results of a function of a hashable key (first in, first out)."""
+
+    def __init__(self, size: int = 8):
+        self.size, self._d = size, {}
+
+    def get(self, key, compute):
+        out = self._d.get(key)
+        if out is None:
+            out = self._d[key] = compute()
+            if len(self._d) > self.size:
+                self._d.pop(next(iter(self._d)))
+        return out
+
+
 @dataclass
 class Surrogate:
     """A tabulated force–depth response; see the module docstring."""
@@ -312,16 +327,13 @@ class Surrogate:
         if k != len(self.axes):
             raise ParameterError(f"expected {len(self.axes)} coordinates, got {k}")
         if m == 1:          # one curve: the fit's hot path; the stencil's leading axes kept
-            memo, ts = self.__dict__.setdefault("_memo_w", {}), tuple(map(float, T[0]))
+            memo, ts = self.__dict__.setdefault("_memo_w", _Memo(32)), tuple(map(float, T[0]))
             base, w = 0, np.ones(1)
             for i, a in enumerate(self.axes):
-                hit = memo.get(ts[:i + 1])
-                if hit is None:
+                def stencil(i=i, a=a, base=base, w=w):
                     i0, wi = _stencil_scalar(ts[i], a, self.order)
-                    hit = memo[ts[:i + 1]] = (base + i0 * int(self._strides[i]),
-                                              np.multiply.outer(w, wi).ravel())
-                    if len(memo) > 32:
-                        memo.pop(next(iter(memo)))
+                    return base + i0 * int(self._strides[i]), np.multiply.outer(w, wi).ravel()
+                hit = memo.get(ts[:i + 1], stencil)
                 base, w = hit
             return (w @ self._flat[base + self._offsets])[None, :]
         flat = np.zeros((m, 1), dtype=np.int64)
@@ -340,14 +352,12 @@ class Surrogate:
         """The table's curve on the ``u`` nodes (kept for the last few coordinates: a fit's
         step in a parameter the reduction does not read repeats them), its scales."""
         coords, fs, ds = self.reduction.reduce(params)
-        memo, key = self.__dict__.setdefault("_memo_v", {}), tuple(coords.values())
-        v = memo.get(key)
-        if v is None:
-            v = memo[key] = self.reduced_curves(self.coords_t(coords)[None, :])[0]
+        def curve():
+            v = self.reduced_curves(self.coords_t(coords)[None, :])[0]
             v.flags.writeable = False
-            if len(memo) > 8:
-                memo.pop(next(iter(memo)))
-        return v, fs, ds
+            return v
+        memo = self.__dict__.setdefault("_memo_v", _Memo(8))
+        return memo.get(tuple(coords.values()), curve), fs, ds
 
     def curve(self, params: Mapping):
         """Depth [m] and force [N] on the table's depth nodes for ``params``."""
@@ -388,20 +398,16 @@ class Surrogate:
     def _at_depths(self, depth: np.ndarray, ds: float) -> tuple:
         """What :meth:`force` needs of ``u = depth / ds`` alone (masks, stencil, the
         extrapolations' abscissae), kept for the last few ``(ds, depth)`` of a fit."""
-        memo = self.__dict__.setdefault("_memo_at", {})
-        key = (ds, depth.shape, depth.tobytes())
-        out = memo.get(key)
-        if out is None:
+        def make():
             a, u = self.u_axis, depth / ds
             inside, below, above = (u >= a.lo) & (u <= a.hi), (u > 0) & (u < a.lo), u > a.hi
             idx, w = _stencil(a.t(u[inside]), a, self.order) if inside.any() else (None, None)
             lb = np.log10(u[below]) - self._u_nodes_t[0] if below.any() else None
             ua = u[above] - self._u_nodes_ro()[-1] if above.any() else None
-            out = memo[key] = (u, inside, idx, w, below if lb is not None else None, lb,
-                               above if ua is not None else None, ua, u <= 0)
-            if len(memo) > 8:
-                memo.pop(next(iter(memo)))
-        return out
+            return (u, inside, idx, w, below if lb is not None else None, lb,
+                    above if ua is not None else None, ua, u <= 0)
+        memo = self.__dict__.setdefault("_memo_at", _Memo(8))
+        return memo.get((ds, depth.shape, depth.tobytes()), make)
 
     def box(self) -> dict:
         return {a.name: (a.lo, a.hi, a.scale) for a in self.axes}

@@ -444,6 +444,13 @@ except ImportError:                                             # pragma: no cov
         return np.interp(x, xp, fp, left, right)
 
 
+def _loglog_at(x: float, xp, yp) -> float:
+    """``_loglog`` at one point (the same number)."""
+    if x < xp[0]:
+        return float(yp[0] + (yp[1] - yp[0]) / (xp[1] - xp[0]) * (x - xp[0]))
+    return float(np.interp(x, xp, yp))
+
+
 def _loglog_asc(x, xp, yp):
     """:func:`_loglog` (the same numbers) for an ascending ``x`` (a log-force grid): the
     points below ``xp[0]`` are a leading slice."""

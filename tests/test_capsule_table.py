@@ -51,7 +51,10 @@ def test_capsule_table_is_shipped_with_its_metadata():
     assert np.allclose(10 ** np.asarray(cap.axes[0].points) / vw,
                        [1e22, 1e23, 3.33e23, 1e24, 1e25, 1e26, 1e27], rtol=2e-3)
     assert cap.axes[0].interp == "cubic-left"
-    assert m["build"]["n_points"] == 7 * 5 * 7
+    assert m["build"]["n_points"] == 7 * 6 * 7
+    # c0 v_w: 5 log-uniform nodes from Milli-Q to 1 M and (session 10) 3.4e-6 in the first cell
+    assert np.allclose(10 ** np.asarray(cap.axes[1].points),
+                       [1e-6, 3.403e-6, 1.158e-5, 1.342e-4, 1.554e-3, 1.8e-2], rtol=1e-3)
     # R_t/t_c: 7 log-spaced nodes, t_c 600, 397, 262, 172, 114, 75, 50 nm (session 8)
     assert np.allclose(20e-9 / 10 ** np.asarray(cap.axes[2].nodes_t()),
                        [600e-9, 397e-9, 262e-9, 172e-9, 114e-9, 75.4e-9, 50e-9], rtol=3e-3)
@@ -209,6 +212,25 @@ def test_table_at_compaction_against_held_out_fe_runs(i):
     sel = (v >= 0.9) & (f_fe >= 5e-12)
     assert sel.sum() >= 8
     assert np.max(np.abs(cap.force(p, d[sel]) / f_fe[sel] - 1)) < COMPACTION_TOL
+
+
+#: session 10: the held-out point of ``surrogate check --seed 8`` in the first c0 cell (N 1.3e24,
+#: c0 5.5e22 m^-3, t_c 220 nm) at its run's own output depths, v 0.2-0.99 and >= 5 pN: the table
+#: with 5 c0 nodes was 1.6-2.4 % above the run at every depth (0.5 % with c0 on a node); with
+#: the node at c0 v_w = 3.4e-6, at most 0.36 %
+FIRST_C0_CELL_TOL = 0.01
+
+
+def test_table_in_the_first_c0_cell_against_a_held_out_fe_run():
+    with np.load(COMPACTION_RUNS) as z:
+        nv, cv, rt = z["p15_coords"]
+        d_run, f_run = z["p15_depth"][1:], z["p15_force"][1:]
+    cap = load_capsule_table()
+    p = cap.reduction.expand({"Nv": nv, "cv": cv, "rt": rt}, cap.base_params)
+    v = d_run / cap.reduction.reduce(p)[2]
+    sel = (v >= 0.2) & (v <= 0.99) & (f_run >= 5e-12)
+    assert sel.sum() >= 20 and cv < cap.axes[1].nodes()[1] * 0.6   # well inside the first cell
+    assert np.max(np.abs(cap.force(p, d_run[sel]) / f_run[sel] - 1)) < FIRST_C0_CELL_TOL
 
 
 @pytest.mark.slow

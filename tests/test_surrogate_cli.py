@@ -94,3 +94,29 @@ def test_check_min_force_leaves_out_unresolvable_forces(tmp_path, capsys):
     assert run_guarded(cli, ["surrogate", "check", str(out), "--min-force", "1"]) != 0
     err = capsys.readouterr().err
     assert "no unit" in err and "Traceback" not in err
+
+
+def test_check_u_range_and_depths_options(tmp_path, capsys):
+    """--u-range LO:HI checks only part of the normalised depth (fewer points, a worst error no
+    larger, recorded in the JSON); --depths outputs needs an FE table; malformed ranges are
+    one-line errors."""
+    out = tmp_path / "t.npz"
+    assert run_guarded(cli, ["surrogate", "build", "--forward", "test-closed-form", "-o", str(out),
+                             "--nodes", "4", "--json"]) == 0
+    capsys.readouterr()
+    reps = {}
+    for extra in ((), ("--u-range", "0:0.5"), ("--depths", "nodes")):
+        assert run_guarded(cli, ["surrogate", "check", str(out), "--n-points", "6", "--json",
+                                 *extra]) == 0
+        reps[extra] = json.loads(capsys.readouterr().out)
+    part, full = reps[("--u-range", "0:0.5")], reps[()]
+    assert part["u_range"] == [0.0, 0.5] and full["u_range"] is None
+    assert full["depths"] == "midpoints" and reps[("--depths", "nodes")]["depths"] == "nodes"
+    checked = [s for s in part["stages"] if part["stages"][s]["n_points"]]
+    assert checked and all(part["stages"][s]["worst"] <= full["stages"][s]["worst"]
+                           for s in checked)
+    for bad, msg in ((["--u-range", "0.5:0.2"], "LO < HI"), (["--u-range", "x"], "LO:HI"),
+                     (["--depths", "outputs"], "need an FE table")):
+        assert run_guarded(cli, ["surrogate", "check", str(out), "--n-points", "2", *bad]) != 0
+        err = capsys.readouterr().err
+        assert msg in err and "Traceback" not in err, err

@@ -126,12 +126,29 @@ def _cached(fm, cache_dir):
 @click.option("--cache", "cache_dir", type=click.Path(file_okay=False), default=None,
               help="keep each FE run's curve here and reuse it (the held-out runs of a "
                    "repeated check)")
+@click.option("--depths", type=click.Choice(["midpoints", "nodes", "outputs"]),
+              default="midpoints", show_default=True,
+              help="where to compare: between the table's depth nodes, on them, or (an FE "
+                   "table) at the fresh FE run's own output depths, so that the reference is "
+                   "not interpolated between its steps")
+@click.option("--u-range", "u_range", default=None, metavar="LO:HI",
+              help="check only normalised depths LO <= u < HI (e.g. 0.9:inf, a capsule's "
+                   "compaction)")
 @click.option("--json", "as_json", is_flag=True, help="print the report as JSON on stdout")
 def check(table, n_points, seed, method, tolerance, workers, scheduler, envelope, ranges,
-          strict, min_force, cache_dir, as_json):
+          strict, min_force, cache_dir, depths, u_range, as_json):
     """Error of TABLE against fresh forward runs at held-out points, per stage."""
     from ..errors import AfmcellError
     box = _parse_ranges(ranges)
+    if u_range is not None:
+        try:
+            lo_s, hi_s = u_range.split(":")
+            u_range = (float(lo_s), float(hi_s))
+        except ValueError:
+            raise click.BadParameter(f"{u_range!r} is not LO:HI (two numbers)",
+                                     param_hint="--u-range") from None
+        if not u_range[0] < u_range[1]:
+            raise click.BadParameter("needs LO < HI", param_hint="--u-range")
     if box and envelope:
         raise click.UsageError("--range draws points of one table; not with --envelope")
     from ..fitting.surrogate_store import check as check_table, get_forward_model, load
@@ -151,7 +168,7 @@ def check(table, n_points, seed, method, tolerance, workers, scheduler, envelope
         fm = get_forward_model("fe")
     rep = check_table(sur, _cached(fm, cache_dir), n_points, seed, workers=workers,
                       scheduler=scheduler, ranges=box or None,
-                      min_force=min_force)
+                      min_force=min_force, depths=depths, u_range=u_range)
     ok = rep.passes(tolerance)
     if as_json:
         echo_json({**rep.to_dict(), "table": str(table), "forward": fm.name,
@@ -159,6 +176,8 @@ def check(table, n_points, seed, method, tolerance, workers, scheduler, envelope
                    "sha256": sur.meta["sha256"], "tolerance": tolerance, "passes": ok})
     else:
         floor = f", forces from {1e12 * rep.min_force:g} pN" if rep.min_force else ""
+        floor += f", at {depths}" + (f", u in [{u_range[0]:g}, {u_range[1]:g})" if u_range
+                                     else "")
         click.echo(f"{table}: {fm.name}, {sur.method}, {rep.n_points} held-out points "
                    f"(seed {seed}, {rep.n_failed} forward failures{floor})")
         click.echo(f"{'stage':<8}{'median':>12}{'worst':>12}")

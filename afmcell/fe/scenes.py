@@ -29,14 +29,13 @@ from .. import params as _params
 from ..errors import ConvergenceError, NoEquilibriumError, ParameterError
 from . import mesh as _mesh
 from .threads import fe_threads
+from .steps import TAIL_FRACTION, output_fractions  # noqa: F401  (TAIL_FRACTION: the API)
 
 #: the default capsule film between the tip and the envelope [m] (docs/fe_solver.md, "Stage
 #: III"): the last few nm of gel under the apex, squeezed toward its dry thickness (0.1-0.3 nm
 #: for Table 1), are not resolved by the mesh; the Stage III slope does not depend on it (2 vs
 #: 5 nm: within 1.5 %), the onset moves by the film thickness.
 DEFAULT_FILM = 4e-9
-#: ``SceneSpec.tail_steps`` spreads its output depths over this last fraction of the depth
-TAIL_FRACTION = 0.15
 
 # mesh presets: element size at the tip [m], growth factors, envelope layers. ``h_capsule``: the
 # arc size at the tip when a capsule is meshed. Finer capsule meshes stall in Stage II under the
@@ -338,14 +337,8 @@ DRIVER_SESSION3 = {"exact_tangent_below": 0.0, "al_lag": False, "quick": 5, "gro
 
 
 def _depth_targets(spec: SceneSpec) -> np.ndarray:
-    """Output depths: ``steps`` uniform ones, and ``tail_steps`` more spread uniformly over the
-    last :data:`TAIL_FRACTION` of the depth (the union, as fractions rounded to 1e-12)."""
-    n, m = int(spec.steps), int(spec.tail_steps)
-    frac = np.arange(1, n + 1) / n
-    if m > 0:
-        tail = 1.0 - TAIL_FRACTION + TAIL_FRACTION * np.arange(1, m + 1) / m
-        frac = np.unique(np.round(np.concatenate([frac, tail]), 12))
-    return spec.depth * frac
+    """Output depths [m] of ``spec`` (:func:`output_fractions` of its depth)."""
+    return spec.depth * output_fractions(spec.steps, spec.tail_steps)
 
 
 def simulate(spec: SceneSpec, *, progress=None, keep_u: bool = True) -> SimResult:

@@ -418,10 +418,25 @@ class Surrogate:
                 for z in self.random_coords(n, seed, ranges)]
 
     def check_depths(self, params: Mapping, mode: str = "midpoints"):
-        """Depths [m] and normalised depths to check ``params`` at: the depth nodes, or the
-        midpoints between them (so that the depth interpolation is included)."""
+        """Depths [m] and normalised depths to check ``params`` at: the depth nodes
+        (``"nodes"``), the midpoints between them (``"midpoints"``: the depth interpolation is
+        included), or (``"outputs"``, an FE table) the output depths of an FE run to the
+        deepest midpoint (the forward settings' ``steps`` and ``tail_steps``), so that the
+        reference is the run's own output, not an interpolation between its steps."""
+        if mode not in ("midpoints", "nodes", "outputs"):
+            raise ParameterError(f"check depths must be midpoints, nodes or outputs, got {mode!r}")
         un = self.u_axis.nodes_t()
-        u = self.u_axis.inv(0.5 * (un[1:] + un[:-1]) if mode == "midpoints" else un)
+        mid = 0.5 * (un[1:] + un[:-1])
+        if mode == "outputs":
+            fs = self.meta.get("forward_settings") or {}
+            if "steps" not in fs:
+                raise ParameterError("check depths 'outputs' need an FE table (its forward "
+                                     "settings name the run's steps)")
+            from ..fe.steps import output_fractions
+            u = float(self.u_axis.inv(mid[-1])) * output_fractions(fs["steps"],
+                                                                    fs.get("tail_steps", 0))
+        else:
+            u = self.u_axis.inv(mid if mode == "midpoints" else un)
         return u * self.reduction.reduce(params)[2], u
 
     def random_coords(self, n: int, seed, ranges: Mapping | None = None) -> list:

@@ -307,6 +307,13 @@ CAPSULE_T1_SETTINGS = {"geometry": "sphere", "mesh": "coarse", "steps": 40, "tai
                        "retry": [{"rezone_every": 4e-8}, {"mesh": "default"}]}
 
 
+#: the capsule table's c0 v_w nodes: 5 log-uniform from Milli-Q (1e-6) to 1 M (1.8e-2), and
+#: (session 10) one more at the geometric middle of the first cell, 3.4e-6 (0.19 mM): between
+#: 1e-6 and 1.16e-5 the capsule's swelling changes fastest, and a held-out point there
+#: (c0 5.5e22 m^-3) was 1.8 % off at every depth, 0.5 % with c0 on a node (docs/surrogate.md)
+_CV_NODES = np.insert(np.geomspace(1e-6, 1.8e-2, 5), 1, math.sqrt(1e-6 * np.geomspace(1e-6, 1.8e-2, 5)[1]))
+
+
 def _fe_capsule_t1() -> ForwardModel:
     cell._fe_scenes()
     from ..params import defaults
@@ -318,7 +325,7 @@ def _fe_capsule_t1() -> ForwardModel:
     # The 1e26 and 1e27 rows came last (session 6): the N axis is "cubic-left", so that they
     # leave the table below 1e25 bit-identical to the 5-row table's (docs/surrogate.md)
     axes = (Axis.graded("Nv", [3e-7, 3e-6, 1e-5, 3e-5, 3e-4, 3e-3, 3e-2], "log", "cubic-left"),
-            Axis("cv", 1e-6, 1.8e-2, 5, "log"),
+            Axis.graded("cv", _CV_NODES, "log"),
             Axis("rt", 20e-9 / 600e-9, 20e-9 / 50e-9, 7, "log"))
     u = Axis.graded("v", np.concatenate([np.geomspace(0.025, 0.2, 6)[:-1],
                                          np.linspace(0.2, 0.9, 27)[:-1],
@@ -356,6 +363,8 @@ class CheckReport:
     worst_point: dict
     n_failed: int = 0
     min_force: float = 0.0   # N: depths where the reference force is below it are not checked
+    depths: str = "midpoints"   # where the points are checked (Surrogate.check_depths)
+    u_range: tuple | None = None  # the normalised depths checked, lo <= u < hi (None: all)
 
     def passes(self, tol: float = 0.02) -> bool:
         return all(s["worst"] is not None and s["worst"] < tol for s in self.stages.values())
@@ -365,7 +374,8 @@ class CheckReport:
                 "stages": self.stages, "eval_time_per_curve_s": self.eval_time_per_curve_s,
                 "forward_time_per_curve_s": self.forward_time_per_curve_s,
                 "worst_point": self.worst_point, "n_failed": self.n_failed,
-                "min_force": self.min_force, "min_force_unit": "N"}
+                "min_force": self.min_force, "min_force_unit": "N", "depths": self.depths,
+                "u_range": None if self.u_range is None else list(self.u_range)}
 
 
 def _forward_chunk(jobs, *, forward):
@@ -382,7 +392,8 @@ def _forward_chunk(jobs, *, forward):
 
 def check(sur, forward: Callable, n_points: int = 50, seed: int | None = 0, *,
           depths: str = "midpoints", workers: int = 1, scheduler: str | None = None,
-          ranges: Mapping | None = None, min_force: float = 0.0) -> CheckReport:
+          ranges: Mapping | None = None, min_force: float = 0.0,
+          u_range: tuple | None = None) -> CheckReport:
     """Median and worst relative force error per stage at ``n_points`` random points.
 
     ``sur`` is a :class:`Surrogate` or a
@@ -394,8 +405,11 @@ def check(sur, forward: Callable, n_points: int = 50, seed: int | None = 0, *,
     coordinates; a :class:`Surrogate` only) draws the points in a part of the box.
     ``min_force`` (N) leaves out the depths where the forward model's force is below it (the
     soft start of a gel, at forces no AFM resolves); a stage with no depth left at a point
-    is not counted there.
+    is not counted there. ``u_range`` (``(lo, hi)``) checks only the normalised depths
+    ``lo <= u < hi`` (a part of a stage: e.g. a capsule's compaction, ``(0.9, inf)``);
+    ``depths="outputs"``: at the FE run's own output depths (Surrogate.check_depths).
     """
+    ulo, uhi = (-math.inf, math.inf) if u_range is None else map(float, u_range)
     pts = sur.random_params(n_points, seed, ranges) if ranges else sur.random_params(n_points, seed)
     grids = [sur.check_depths(p, depths) for p in pts]
     jobs = [(p, g[0]) for p, g in zip(pts, grids)]
@@ -416,7 +430,8 @@ def check(sur, forward: Callable, n_points: int = 50, seed: int | None = 0, *,
         t_eval.append(time.perf_counter() - t0)
         rel = np.abs(f_sur - f_true) / np.maximum(np.abs(f_true), 1e-300)
         for s, (lo, hi) in sur.stages.items():
-            sel = (u_check >= lo) & (u_check <= hi) & (np.abs(f_true) >= min_force)
+            sel = ((u_check >= lo) & (u_check <= hi) & (u_check >= ulo) & (u_check < uhi)
+                   & (np.abs(f_true) >= min_force))
             if sel.any():
                 e = float(rel[sel].max())
                 per_stage[s].append(e)
@@ -430,4 +445,4 @@ def check(sur, forward: Callable, n_points: int = 50, seed: int | None = 0, *,
                        float(np.median(t_eval)) if t_eval else float("nan"),
                        float(np.median(t_fwd)) if t_fwd else float("nan"),
                        {"stage": worst[1], "error": worst[0], "params": worst[2]}, n_failed,
-                       float(min_force))
+                       float(min_force), depths, None if u_range is None else (ulo, uhi))

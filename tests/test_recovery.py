@@ -203,7 +203,8 @@ def test_double_layer_tail_merged_with_stage2_is_not_read_as_capsule(tmp_path):
     133 nm early. Before session 6 the fit read the tail as capsule: t_c 495 +- 4 nm. With the
     double layer free in the Stage II/III fit (it ran without one), the tail is found: Stage I
     present, sigma_c within 10 %, the contact within 10 nm, t_c within 3 standard errors and
-    5 %, and N, at the box's bound, flagged."""
+    5 %. N (9.7e24) was at the box's 1e25 bound and flagged until session 10; with the box to
+    1e27 it is fitted: 1.002e25 +- 2.1e23 (+3.0 %, z = 1.4)."""
     from afmcell.fitting import synth_fe
     from afmcell.fitting.pipeline import fit_file
     from afmcell.fitting.settings import FitSettings
@@ -228,8 +229,9 @@ def test_double_layer_tail_merged_with_stage2_is_not_read_as_capsule(tmp_path):
     tc = res.parameters["t_c"]
     assert tc.status == "fitted"
     assert abs(tc.value - cm["t_c"]) < min(3 * tc.stderr, 0.05 * cm["t_c"])
-    assert res.parameters["N"].status == "not_determinable"
-    assert "bound" in res.parameters["N"].reason
+    n = res.parameters["N"]
+    assert n.status == "fitted"
+    assert abs(n.value - cm["N"]) < min(3 * n.stderr, 0.05 * cm["N"])
 
 
 def test_noise_seed_rewrites_the_same_fe_cells_with_new_noise(tmp_path):
@@ -252,3 +254,59 @@ def test_noise_seed_rewrites_the_same_fe_cells_with_new_noise(tmp_path):
         assert tc["cell_seed"] == 2 and tc["noise_seed"] == 7 and "noise_seed" not in ta
         na, nc = (t["parameters"]["noise_rms"]["value"] for t in (ta, tc))
         assert na != nc and pa.read_bytes() != pc.read_bytes()
+
+
+N25_27_RUNS = BOX_RUNS.with_name("fe_box_runs_n25_27.npz")
+
+
+def test_wall_validity_flags_a_stiffening_capsule_and_leaves_the_others():
+    """_stage23_fit._wall_validity: a fitted cell whose capsule stiffens the wall beyond
+    K_II_VALID reports no t_c, N, p, E_e (a fixed one stays fixed), and the stiffening is
+    recorded; below it nothing changes."""
+    from types import SimpleNamespace
+    from afmcell.fitting._stage23_fit import K_II_VALID, _wall_validity
+    from afmcell.fitting.results import ParamResult
+    params = {n: ParamResult(n, 1.0, "", "fitted", stderr=0.1) for n in ("t_c", "N", "p")}
+    params["E_e"] = ParamResult("E_e", 1e8, "Pa", "fixed")
+    for k2, flagged in ((K_II_VALID * 1.5, True), (K_II_VALID / 1.5, False)):
+        model = SimpleNamespace(wall=lambda best, k2=k2: {"K_II": k2, "K_III": 1.2, "E_c": 3e5})
+        gel, warnings = {}, []
+        out = _wall_validity(params, model, {}, gel, warnings)
+        assert gel["wall"]["K_II"] == k2 and gel["wall"]["K_II_valid_max"] == K_II_VALID
+        assert out["E_e"].status == "fixed"
+        for n in ("t_c", "N", "p"):
+            assert (out[n].status == "not_determinable") is flagged
+            if flagged:
+                assert "stiffens the wall" in out[n].reason and "0.3 MPa" in out[n].reason
+        assert bool(warnings) is flagged
+
+
+def test_dense_capsules_above_1e25_recovered_or_flagged(tmp_path):
+    """The fit's box reaches N = 1e27 (session 10). Two stored full FE cells of
+    tests/data/fe_box_runs_n25_27.npz (seed 4), Milli-Q: milliq_001 (N 1.4e25, t_c 155 nm,
+    its wall stiffened K_II = 1.14 by the capsule, inside the validated model) comes back,
+    t_c within 5 % and N within 10 % (with the 1e25 box: t_c +131 %, N -54 %, z 32 and -49);
+    milliq_000 (N 1.1e26, t_c 382 nm, K_II 6.9: the composition is 50 % off the FE there)
+    reports t_c, N, p, E_e not determinable, with the wall's stiffening as the reason."""
+    from afmcell.fitting import synth_fe
+    from afmcell.fitting.pipeline import fit_file
+    from afmcell.fitting.settings import FitSettings
+    from afmcell.fitting.synth import load_truth
+    if not N25_27_RUNS.exists():
+        pytest.skip("tests/data/fe_box_runs_n25_27.npz is not present")
+    box = {**synth_fe.BOX, "N": (1e25, 1e27, "log")}
+    synth_fe.generate_fe(tmp_path, n=5, seed=4, box=box, from_runs=N25_27_RUNS,
+                         conditions=("milliq",))
+    good = tmp_path / "milliq" / "milliq_001.csv"
+    cm = load_truth(good)["contact_model"]
+    res = next(fit_file(good, FitSettings(cell_radius=cm["R"])))
+    assert res.models["gel"]["wall"]["K_II"] < 1.5
+    for n, tol in (("t_c", 0.05), ("N", 0.10)):
+        p = res.parameters[n]
+        assert p.status == "fitted" and abs(p.value / cm[n] - 1) < tol, (n, p)
+    bad = tmp_path / "milliq" / "milliq_000.csv"
+    res = next(fit_file(bad, FitSettings(cell_radius=load_truth(bad)["contact_model"]["R"])))
+    assert res.models["gel"]["wall"]["K_II"] > 3
+    for n in ("t_c", "N", "p", "E_e"):
+        p = res.parameters[n]
+        assert p.status == "not_determinable" and "stiffens the wall" in p.reason, (n, p)

@@ -346,14 +346,15 @@ def test_unresolved_contact_leaves_t_c_undetermined_when_stage2_is_in_the_noise(
 
 
 def test_n_at_the_box_bound_blocks_t_c_only_without_a_measured_contact():
-    """_bounds: N at the top of the fit box (1e25) makes N not determinable; without a
+    """_bounds: N at the top of the fit box (1e27) makes N not determinable; without a
     measured contact t_c rests on the Stage II shape N scales, so it is flagged too (an
     analytic stand-in curve gave t_c 59 +- 4 nm for 152 nm that way); with a measured contact
     (Stage I) t_c stays fitted."""
     from types import SimpleNamespace
     from afmcell.fitting._stage23_fit import _bounds
     from afmcell.fitting.results import ParamResult
-    best = {"t_c": 150e-9, "N": 1e25, "p": 8e4, "E_e": 1.15e8}
+    from afmcell.fitting.stage23 import DEFAULT_BOX
+    best = {"t_c": 150e-9, "N": DEFAULT_BOX["N"][1], "p": 8e4, "E_e": 1.15e8}
     params = {n: ParamResult(n, v, "", "fitted", stderr=0.01 * v) for n, v in best.items()}
     model = SimpleNamespace(base={"R": 350e-9, "t_e": 26e-9}, s_max=0.3)
     free = _bounds(params, best, {}, {}, model, contact_measured=False)

@@ -41,10 +41,10 @@ from .results import CurveData, ParamResult
 
 NAMES = ("t_c", "N", "p", "E_e")
 #: default box (issue 6): ``p`` in log from 1 kPa (a log axis cannot hold 0); ``N`` from 1e22
-#: to 1e25 m^-3 (docs/inversion.md: at 1e21 in Milli-Q the FE runs stop; the capsule table
-#: goes to 1e27, but above 1e25 the capsule-in-series-with-envelope composition is 10-40 %
-#: off the full FE: a stiff capsule carries load as part of the wall).
-DEFAULT_BOX = {"t_c": (50e-9, 600e-9, "lin"), "N": (1e22, 1e25, "log"),
+#: to 1e27 m^-3, the capsule table's range (docs/inversion.md: at 1e21 in Milli-Q the FE runs
+#: stop). Above about 1e25 a thick capsule stiffens the wall and the composition is validated
+#: only up to a stiffening K_II of 3 (_stage23_fit.K_II_VALID: a fit beyond is not reported)
+DEFAULT_BOX = {"t_c": (50e-9, 600e-9, "lin"), "N": (1e22, 1e27, "log"),
                "p": (1e3, 5e5, "log"), "E_e": (5e6, 5e8, "log")}
 BAD_RESIDUAL = 1e6
 #: Stage II stands above the noise when the model's force there peaks above this many noise
@@ -278,7 +278,10 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                 q[n] = rng.uniform(0.02, 0.98)
         if i > 0 and onset is not None and "t_c" in q and "dx" in q and sig_c is None:
             # a start on the valley where the model's Stage III begins at the observed onset:
-            # t_c anywhere, the contact moved by t_c - onset
+            # t_c anywhere (stratified: start i in the i-th of the starts - 1 equal parts of
+            # the box, so that a thin capsule and a thick one are both tried), the contact
+            # moved by t_c - onset
+            q["t_c"] = (i - 1 + q["t_c"]) / (max(1, int(starts)) - 1)
             c = coords["dx"]
             q["dx"] = c.q(float(np.clip(coords["t_c"].x(q["t_c"]) - onset, c.lo, c.hi)))
         elif i > 0 and onset is not None and "t_c" in q:
@@ -287,7 +290,10 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         for n in free:
             params.add(n, value=float(np.clip(q[n], 0.0, 1.0)), min=0.0, max=1.0)
         mini = lmfit.Minimizer(userfcn, params, nan_policy="raise", calc_covar=False)
-        res = mini.minimize(method="least_squares", max_nfev=max_nfev)
+        # x_scale "jac": each coordinate scaled by its Jacobian column's norm, so that the
+        # trust region is round in the curvature's units along the p-E_e valley (session 10:
+        # 0.72x the fit's time on the CaCl2 samples, fewer starts stopped at max_nfev)
+        res = mini.minimize(method="least_squares", max_nfev=max_nfev, x_scale="jac")
         runs.append((float(res.chisqr), mini, res))
     runs.sort(key=lambda r: r[0])
     chi2, mini, res = runs[0]

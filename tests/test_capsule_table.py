@@ -26,7 +26,7 @@ from afmcell.fitting.surrogate_store import CAPSULE_T1_SETTINGS
 from afmcell.params import MEDIA
 
 HALF = math.radians(15.0)
-#: measured (docs/inversion.md, "The Stage II table"): worst relative error of the table
+#: measured (docs/inversion_history.md, "The Stage II table"): worst relative error of the table
 #: against fresh FE runs at held-out points, over v = d/(t_c - h_f) in [0.05, 0.99]
 TABLE_TOL = 0.03
 

@@ -1,6 +1,7 @@
-"""The determinability policy for ``p`` and ``E_e`` (issue 6, acceptance 1; docs/inversion.md,
-session 7): a value is reported only at the precision the tool claims for it, and ``E_e``'s
-interval along a curved ``p``-``E_e`` valley is a profile, not the Jacobian's linear marginal.
+"""The determinability policy for ``p`` and ``E_e`` (issue 6, acceptance 1;
+docs/inversion_history.md, session 7): a value is reported only at the precision the tool
+claims for it, and ``E_e``'s interval along a curved ``p``-``E_e`` valley is a profile, not
+the Jacobian's linear marginal.
 
 ``toy_valley`` is a test model, not physics: a Stage III spring whose slope is the sum
 ``a E_e + b p`` (one slope: ``E_e`` and ``p`` trade off along a valley that is curved in the

@@ -66,7 +66,7 @@ HIGH_N_RUNS = BOX_RUNS.with_name("fe_box_runs_highN.npz")
 def test_cell_model_against_full_fe_runs_with_high_n():
     """The composition (capsule table with its 1e25 row, in series with the envelope table)
     against the 26 full capsule-on-envelope FE runs with N 1e24-1e25, at their own parameters.
-    Measured (docs/inversion.md, session 5), cubic, n = 400: Stage II median of run medians
+    Measured (docs/inversion_history.md, session 5), cubic, n = 400: Stage II median of run medians
     0.89 %, median of run worsts 3.4 %, worst 17 %; Stage III 1.1 %, 7.8 %, 23 %. The worst
     points are the last 3-6 nm before the film contact of thick capsules at N >= 2e24, where
     the FE force rises above the table's (the table's depth grid, 0.027 of t_c - h_f apart
@@ -92,7 +92,7 @@ def test_recovery_on_fe_made_curves_over_the_box(tmp_path):
     --box -n 25 --seed 1`), rewritten as noisy curves (5-20 pN, tilt, double layer) and
     fitted. Where a parameter is reported its median error meets the issue's targets, and no
     parameter is reported wrong by more than 5 standard errors in more than 10 % of the
-    curves; what is not determined says so (docs/inversion.md has the measured table)."""
+    curves; what is not determined says so (docs/inversion_history.md has the measured table)."""
     from afmcell.fitting import synth_fe
     if not BOX_RUNS.exists():
         pytest.skip("tests/data/fe_box_runs.npz is not present")
@@ -100,13 +100,13 @@ def test_recovery_on_fe_made_curves_over_the_box(tmp_path):
     res = recovery.run_recovery(tmp_path)
     s = res["summary"]["params"]
     assert res["summary"]["n_curves"] == 50 and res["summary"]["n_errors"] == 0
-    # measured (docs/inversion.md): sigma_c 0.44 %, t_c 0.66 %, E_e 7.1 % median error where
+    # measured (docs/inversion_history.md): sigma_c 0.44 %, t_c 0.66 %, E_e 7.1 % median error where
     # fitted; N never (Stage II within the noise up to 1e24 m^-3), p in 2 of 50
     assert s["sigma_c"]["n_fitted"] >= 20 and s["sigma_c"]["median_abs_error"] < 0.05
     assert s["t_c"]["n_fitted"] >= 20 and s["t_c"]["median_abs_error"] < 0.05
     # 68 % coverage (session 6, post-contact term d^1.5 + d^2 in the Stage I fit): sigma_c
     # 60 % (15 of 25), t_c 68 % (17 of 25); over 200 curves (4 noise seeds of the same runs)
-    # 62 % and 72 %, pull std 1.04 and 0.92 (docs/inversion.md, "Interval coverage")
+    # 62 % and 72 %, pull std 1.04 and 0.92 (docs/inversion_history.md, "Interval coverage")
     assert _covers(s["sigma_c"]) and _covers(s["t_c"])
     # Stage III on all 50 (the segmentation's short-Stage-III pass): E_e fitted on 40, 6.7 %,
     # coverage 75 % (session 6: the 10 others have p at the box's 500 kPa bound, which E_e
@@ -141,13 +141,13 @@ def _z(res, name):
 def test_recovery_of_n_where_stage2_stands_above_the_noise(high_n_recovery):
     """Issue 6, acceptance 1, for N: the 26 high-N cells (N 1e24-1e25, both baths) rewritten
     as noisy curves (5-20 pN, tilt, double layer) and fitted, the cell radius given. Measured
-    (docs/inversion.md, session 5, with the Stage I residual baseline carried under the
+    (docs/inversion_history.md, session 5, with the Stage I residual baseline carried under the
     contact): N fitted in 17 of 26 (the 9 others flagged: Stage II peaks at 0.6-2.4x the
     noise, or N's error is over 50 %), median error 1.5 %, worst 52 %, coverage 65 %;
     t_c 1.1 % (22), E_e 6.6 % (23), sigma_c 1.0 % (12: Stage I found on 12 of 13 Milli-Q).
     Session 6 (the double layer free where Stage I is not segmented; a p/E_e bound-hitter
     blocks its partner; the Stage I post-contact term d^1.5 + d^2): see the asserts and
-    docs/inversion.md, "Interval coverage" and "milliq_001"; no |z| > 5 left."""
+    docs/inversion_history.md, "Interval coverage" and "milliq_001"; no |z| > 5 left."""
     res = high_n_recovery
     s = res["summary"]["params"]
     assert res["summary"]["n_curves"] == 26 and res["summary"]["n_errors"] == 0
@@ -179,7 +179,7 @@ def _covers(stats, target=0.68) -> bool:
     standard deviations for the number of fitted curves (13-25 here, so +-0.19-0.26; a bound
     of 60-76 % on 22 curves admits 14-16 covered only, and one noise seed of the same cells
     moves it by 2-4 curves). The issue's 60-76 % is measured over 200 + 130 curves (5 and 4
-    noise seeds, docs/inversion.md, session 7): that is where it is held to."""
+    noise seeds, docs/inversion_history.md, session 7): that is where it is held to."""
     n, c = stats["n_fitted"], stats["coverage_68"]
     return n > 0 and abs(c - target) <= 2.0 * np.sqrt(target * (1 - target) / n)
 

@@ -102,7 +102,8 @@ def test_outside_the_table_is_refused():
 #: the stored full capsule-on-envelope FE runs behind the bundled sample curves (the paper's
 #: two cells, sample_curves/fe_runs.npz, `afmcell generate --forward fe`)
 FE_RUNS = ROOT / "sample_curves" / "fe_runs.npz"
-#: measured (docs/inversion.md, "The cell model against full FE runs"), over the 40 stored
+#: measured (docs/inversion_history.md, "The cell model against full FE runs"), over the 40
+#: stored
 #: runs, with the capsule's thinning by turgor: Stage II median of the run worsts 2.0 %, Stage
 #: III median of the run medians 1.4 %, the II -> III onset within 0.5 nm (without the
 #: thinning: 4.3 % and 0.3-1.9 nm late)
@@ -204,7 +205,7 @@ def test_p_with_E_e_fixed_carries_the_stage3_model_error(cacl2):
 def test_p_model_rel_error_is_the_measured_error_of_p_with_E_e_fixed():
     """profile.P_MODEL_REL_ERROR: the rms relative error of p fitted with E_e fixed at the
     truth over the 76 stored full FE runs of the two boxes (10.8 % over 68 fits with noise
-    seeds 5 and 6, docs/inversion.md session 9); here with seed 5 alone. A Stage III model
+    seeds 5 and 6, docs/inversion_history.md session 9); here with seed 5 alone. A Stage III model
     that moved it by a quarter fails here, and so does a p that is fitted on fewer than a
     quarter of the runs. The intervals with it cover the truth at least as often as 68 %."""
     from afmcell.fitting.profile import P_MODEL_REL_ERROR

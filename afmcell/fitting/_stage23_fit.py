@@ -39,8 +39,9 @@ MIN_POINTS = 20
 #: the FE's capsule film (fe/scenes.py DEFAULT_FILM): the model's Stage III begins at t_c - h_f,
 #: so a start at the observed onset puts t_c this much deeper
 FILM_GUESS = 4e-9
-#: the cell model's measured error against full FE runs (docs/inversion.md: the two tables in
-#: series against 90 full FE runs: Stage III median 0.5-1.4 %, about 10 % in its first nm),
+#: the cell model's measured error against full FE runs (docs/inversion_history.md: the two
+#: tables in series against 90 full FE runs: Stage III median 0.5-1.4 %, about 10 % in its
+#: first nm),
 #: added to the noise in quadrature: a surrogate error must not be read as Stage III curvature
 MODEL_REL_ERROR = 0.04
 MISFIT_REDCHI = 25.0      # residual rms above 5x the noise: the model does not describe it

@@ -63,14 +63,15 @@ THIN_S, THIN_0 = 0.206, 0.38e-9
 #: the capsule table's systematic force error in the composed cell model, as a relative scale
 #: of its force: the rms over the 81 stored full capsule-on-envelope FE runs (tests/data,
 #: sample_curves) of each run's signed median Stage II error where the force exceeds 5 pN
-#: (1.08 % with the session-9 table, 1.40 % before; docs/inversion.md sessions 8 and 9).
+#: (1.08 % with the session-9 table, 1.40 % before; docs/inversion_history.md sessions 8
+#: and 9).
 #: The fit marginalises the scale with this prior (stage23 ``systematic``), so that N and t_c
 #: carry it instead of reading it as information.
 CAPSULE_SCALE_ERROR = 0.011
 #: and the tilt of that error along the capsule's depth: the rms over the 41 stored runs at
 #: N >= 1e24 m^-3 (where Stage II stands above the noise) of the slope b of each run's signed
 #: Stage II error against ln(d/d_III), d_III the run's Stage III onset (1.97 % per e-fold
-#: with the session-9 table, 1.78 % before; docs/inversion.md sessions 8 and 9); the fit
+#: with the session-9 table, 1.78 % before; docs/inversion_history.md sessions 8 and 9); the fit
 #: marginalises ``capsule_tilt`` with it, the shape error a force scale cannot carry (it moves
 #: t_c where the contact is not resolved)
 CAPSULE_TILT_ERROR = 0.020

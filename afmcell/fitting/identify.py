@@ -49,7 +49,7 @@ SINGLE_REASONS = {"N": "the Stage II force is within the noise, so N is not dete
 #: the relative standard error above which a parameter is not reported as determined
 DEFAULT_REL_STDERR_MAX = 0.5
 #: tighter limits where the tool claims a precision (issue 6: ``p`` and ``E_e`` to a median
-#: error under 10 %; docs/inversion.md, session 7, on 330 FE-made curves). ``p``: only where
+#: error under 10 %; docs/inversion_history.md, session 7, on 330 FE-made curves). ``p``: only where
 #: its stated error could deliver that (median |error| = 0.67 stderr for honest errors: 15 %);
 #: no ``p`` there has one below 30 %, and the 19 that 50 % let through had median errors of
 #: 8 % (box 1) and 40 % (high N). ``E_e``: 25 %, where its errors are still 4-9 % (median) and

@@ -37,13 +37,14 @@ VALLEY_RESTART_DROP = 0.1
 #: the FE surrogate's own relative error on a fitted E_e, added to its error in quadrature
 #: by the Stage II/III fit when its forward model has an error (``model_rel_error`` > 0): on
 #: 330 FE-made curves E_e's errors have a floor of ~8 % at any stated error; 5 % brings both
-#: boxes' 68 % coverage into 60-76 % (docs/inversion.md, session 7)
+#: boxes' 68 % coverage into 60-76 % (docs/inversion_history.md, session 7)
 E_E_MODEL_REL_ERROR = 0.05
 #: the forward model's own error in ``p``, measured directly: the rms relative error of ``p``
 #: fitted with ``E_e`` fixed at the truth over the 76 stored full FE runs (tests/data
 #: fe_box_runs*.npz, 2 noise seeds; 68 fits where ``p`` was reported): 10.8 % (mean +9.5 %:
-#: the cell model's Stage III carries a bias into ``p``; docs/inversion.md, session 9). ``p``
-#: carries the larger of this and the ``E_e`` error carried to it (:func:`p_model_error`).
+#: the cell model's Stage III carries a bias into ``p``; docs/inversion_history.md, session 9).
+#: ``p`` carries the larger of this and the ``E_e`` error carried to it
+#: (:func:`p_model_error`).
 P_MODEL_REL_ERROR = 0.11
 
 
@@ -381,7 +382,7 @@ def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
 
 def e_e_error(resid, q, J, i_e, i_p, corr, se_log, best, x_of_q, *, threshold, chi2,
               profiled=False, surrogate=False):
-    """``E_e``'s error in the Stage II/III fit (docs/inversion.md, session 7), in the fit's
+    """``E_e``'s error in the Stage II/III fit (docs/inversion_history.md, session 7), in the fit's
     log10 coordinate: ``(profile entry or None, se_log, warnings, lower point)``, the last
     the walk's lowest point (every coordinate, in ``q``) where it found one below the fit's,
     else None.
@@ -426,7 +427,7 @@ def p_model_error(resid, q: Mapping, best: Mapping, se_log: float, *, h: float =
     So ``p`` carries ``|ratio| E_E_MODEL_REL_ERROR`` in quadrature, or
     :data:`P_MODEL_REL_ERROR` (``p``'s model error measured directly) where that is larger: at a
     small turgor strain, where Stage III hardly depends on ``p``, a few % of model error in
-    the slope is tens of % of ``p`` (docs/inversion.md, session 9)."""
+    the slope is tens of % of ``p`` (docs/inversion_history.md, session 9)."""
     g_e, g_p = (extra_derivative(resid, q, n, best[n], h, log=True) for n in ("E_e", "p"))
     gg = float(g_p @ g_p)
     if not gg > 0 or not np.all(np.isfinite(g_e)) or not np.all(np.isfinite(g_p)):

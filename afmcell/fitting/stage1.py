@@ -35,7 +35,7 @@ NM = 1e-9
 #: cap), and stiffens towards ``d^2`` and beyond (the cone, the gel's strain stiffening). The
 #: FE capsules of the recovery boxes have a local exponent 1.3-1.6 over the first 100 nm;
 #: a ``d^2`` term alone read their force as a higher plateau: |sigma_c| 1-4 % high, 3-4
-#: standard errors at N >= 4e24 (docs/inversion.md, "Interval coverage")
+#: standard errors at N >= 4e24 (docs/inversion_history.md, "Interval coverage")
 POST_CONTACT_POWERS = (1.5, 2.0)
 
 

@@ -1,5 +1,5 @@
 """The cell's surrogate: the FE forward model, the Stage II / Stage III reductions and their
-series composition (docs/inversion.md, "Dimensional reduction").
+series composition (docs/inversion_history.md, "Dimensional reduction").
 
 - :func:`fe_forward`: the FE model through ``afmcell.fe.scenes`` (issue 4), looked up lazily.
 - :class:`CapsuleReduction`: Stage II, the capsule on a (nearly) rigid envelope.

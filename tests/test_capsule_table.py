@@ -51,13 +51,15 @@ def test_capsule_table_is_shipped_with_its_metadata():
     assert np.allclose(10 ** np.asarray(cap.axes[0].points) / vw,
                        [1e22, 1e23, 3.33e23, 1e24, 1e25, 1e26, 1e27], rtol=2e-3)
     assert cap.axes[0].interp == "cubic-left"
-    assert m["build"]["n_points"] == 7 * 6 * 7
+    assert m["build"]["n_points"] == 7 * 6 * 13
     # c0 v_w: 5 log-uniform nodes from Milli-Q to 1 M and (session 10) 3.4e-6 in the first cell
     assert np.allclose(10 ** np.asarray(cap.axes[1].points),
                        [1e-6, 3.403e-6, 1.158e-5, 1.342e-4, 1.554e-3, 1.8e-2], rtol=1e-3)
-    # R_t/t_c: 7 log-spaced nodes, t_c 600, 397, 262, 172, 114, 75, 50 nm (session 8)
+    # R_t/t_c: 13 log-spaced nodes (7 in session 8, each interval halved in session 10),
+    # t_c 600, 488, 397, 322, 262, 213, 172, 141, 114, 93, 75.4, 61.5, 50 nm
     assert np.allclose(20e-9 / 10 ** np.asarray(cap.axes[2].nodes_t()),
-                       [600e-9, 397e-9, 262e-9, 172e-9, 114e-9, 75.4e-9, 50e-9], rtol=3e-3)
+                       [600e-9, 487.8e-9, 397e-9, 322.4e-9, 262e-9, 213.1e-9, 172e-9, 140.8e-9,
+                        114e-9, 93.1e-9, 75.4e-9, 61.5e-9, 50e-9], rtol=3e-3)
     # the table is what `afmcell surrogate build --forward fe-capsule-t1` tabulates
     from afmcell.fitting.surrogate_store import get_forward_model
     fm = get_forward_model("fe-capsule-t1")
@@ -212,6 +214,26 @@ def test_table_at_compaction_against_held_out_fe_runs(i):
     sel = (v >= 0.9) & (f_fe >= 5e-12)
     assert sel.sum() >= 8
     assert np.max(np.abs(cap.force(p, d[sel]) / f_fe[sel] - 1)) < COMPACTION_TOL
+
+
+#: session 10: the soft start (v < 0.2) at two held-out points between R_t/t_c nodes (N 9e24,
+#: t_c 504 nm; N 3.6e26, 298 nm), at their runs' own outputs where the force is >= 5 pN: with
+#: 7 R_t/t_c nodes the table was up to 3.7 % off there (the axis's interpolation: with t_c on
+#: a node, 0.2 %), with 13 at most 0.65 %
+SOFT_START_TOL = 0.012
+
+
+@pytest.mark.parametrize("i", [17, 20])
+def test_table_in_the_soft_start_against_held_out_fe_runs(i):
+    with np.load(COMPACTION_RUNS) as z:
+        nv, cv, rt = z[f"p{i}_coords"]
+        d_run, f_run = z[f"p{i}_depth"][1:], z[f"p{i}_force"][1:]
+    cap = load_capsule_table()
+    p = cap.reduction.expand({"Nv": nv, "cv": cv, "rt": rt}, cap.base_params)
+    v = d_run / cap.reduction.reduce(p)[2]
+    sel = (v < 0.2) & (f_run >= 5e-12)
+    assert sel.sum() >= 7
+    assert np.max(np.abs(cap.force(p, d_run[sel]) / f_run[sel] - 1)) < SOFT_START_TOL
 
 
 #: session 10: the held-out point of ``surrogate check --seed 8`` in the first c0 cell (N 1.3e24,

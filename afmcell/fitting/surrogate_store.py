@@ -326,7 +326,7 @@ def _fe_capsule_t1() -> ForwardModel:
     # leave the table below 1e25 bit-identical to the 5-row table's (docs/surrogate.md)
     axes = (Axis.graded("Nv", [3e-7, 3e-6, 1e-5, 3e-5, 3e-4, 3e-3, 3e-2], "log", "cubic-left"),
             Axis.graded("cv", _CV_NODES, "log"),
-            Axis("rt", 20e-9 / 600e-9, 20e-9 / 50e-9, 7, "log"))
+            Axis("rt", 20e-9 / 600e-9, 20e-9 / 50e-9, 13, "log"))
     u = Axis.graded("v", np.concatenate([np.geomspace(0.025, 0.2, 6)[:-1],
                                          np.linspace(0.2, 0.9, 27)[:-1],
                                          np.linspace(0.9, 0.99, 10)]), "log")

@@ -141,3 +141,18 @@ def test_auto_mode_caps_flagged_pages(batch_out, monkeypatch):
     titles = [t for t, _ in pdf._figures(data, "auto")]
     assert sum(t.startswith("curve ") for t in titles) == 3
     assert wants_curve_page({"result": {"parameters": {"a": {"status": "failed"}}}}, "failed")
+
+
+@pytest.mark.parametrize("values", [[2.4e24], [2.4e24, 2.4e24], [0.0], [3.1e-7, 3.3e-7, 2.9e-7]])
+def test_histogram_of_one_value_or_equal_values(values):
+    """A report of one curve: one value of N (2.4e24 m^-3) made numpy's default range, v +- 0.5,
+    vanish in float ("Too many bins for data range"); the panel is drawn around the value."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from afmcell.report.figures import histogram_panel
+    fig, ax = plt.subplots()
+    histogram_panel(ax, np.asarray(values, dtype=float), "N", "m^-3")
+    counts = [p.get_height() for p in ax.patches if hasattr(p, "get_height")]
+    assert sum(counts) == len(values)
+    plt.close(fig)

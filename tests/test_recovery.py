@@ -310,3 +310,31 @@ def test_dense_capsules_above_1e25_recovered_or_flagged(tmp_path):
     for n in ("t_c", "N", "p", "E_e"):
         p = res.parameters[n]
         assert p.status == "not_determinable" and "stiffens the wall" in p.reason, (n, p)
+
+
+def test_contact_placed_by_the_stage23_fit_where_no_measurement_places_it(tmp_path):
+    """A high-N CaCl2 cell (no Stage I: 0.55 nm Debye length), cacl2_006 of the stored high-N
+    runs (N 2.4e24, t_c 305 nm): the onset of measurable force lies 77 nm after the true
+    contact, and until session 10 that onset was reported as the contact point with a 6 nm
+    error. The Stage II/III fit's t_c places the contact: it is reported from there
+    (contact_method "stage23-fit"), within 3 standard errors and 15 nm of the truth, and the
+    stages and curves are relative to it."""
+    from afmcell.fitting import synth_fe
+    from afmcell.fitting.pipeline import fit_file
+    from afmcell.fitting.settings import FitSettings
+    from afmcell.fitting.synth import load_truth
+    if not HIGH_N_RUNS.exists():
+        pytest.skip("tests/data/fe_box_runs_highN.npz is not present")
+    synth_fe.generate_fe(tmp_path, n=7, seed=2, box="high-n", from_runs=HIGH_N_RUNS,
+                         conditions=("cacl2",))
+    path = tmp_path / "cacl2" / "cacl2_006.csv"
+    truth = load_truth(path)
+    res = next(fit_file(path, FitSettings(cell_radius=truth["contact_model"]["R"])))
+    assert res.parameters["t_c"].status == "fitted"
+    assert res.quality["contact_method"] == "stage23-fit" and res.quality["contact_resolved"]
+    cp = res.parameters["contact_point"]
+    off = cp.value - truth["contact_tip_position"]["value"]
+    assert abs(off) < min(3 * cp.stderr, 15e-9), (off, cp.stderr)
+    assert res.stage("II").start == 0.0 and res.stage("II").start_method == "stage23-fit"
+    assert res.quality["segmentation_contact"] < -50e-9     # the onset of force, much deeper
+    assert any("places it" in w for w in res.warnings)

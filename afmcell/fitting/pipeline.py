@@ -295,6 +295,25 @@ def fit_curve(curve: Curve, settings: FitSettings | None = None) -> FitResult:
                         "II); the Stage II/III fit with the double layer free resolves it and "
                         "the contact: sigma_c and the contact point are from that fit")
 
+    cs = (m23.get("gel") or {}).get("contact_shift")
+    unresolved = method == "force-threshold" or (method == "model" and not mc.precise)
+    if unresolved and cs and params["t_c"].status == "fitted" and cs["stderr"] > 0:
+        # no measurement placed the contact, but the Stage II/III fit did: its t_c is
+        # determined, and with it where the capsule begins (model depth = depth + dx). The
+        # onset of force lies tens of nm after that (a soft capsule's first nm push back
+        # below the noise), so the fit's contact is the one reported, with its error
+        dx, e_c = float(cs["value"]), float(cs["stderr"])
+        x_c, contact_point, method = x_c + dx, contact_point + dx, "stage23-fit"
+        stages = _tag_contact(_shift_stages(stages, dx, e_c), method)
+        params["contact_point"] = ParamResult(
+            "contact_point", contact_point, "m", "fitted", e_c,
+            model="Stage II/III fit (the fitted capsule places the contact)")
+        curves = {k: CurveData(tuple(map(float, np.asarray(v.x) - dx)), v.y, v.x_unit,
+                               v.y_unit, v.label) for k, v in curves.items()}
+        warnings.append(f"the contact is not resolved by a measurement: the Stage II/III fit "
+                        f"places it {dx * 1e9:.3g} nm before the onset of measurable force "
+                        f"(+- {e_c * 1e9:.2g} nm, from the fitted capsule: it carries the "
+                        "cell model's error)")
     resolved = method != "force-threshold" and (method != "model" or mc.precise)
     quality = {"noise_rms": noise, "contact_resolved": resolved,
                "contact_method": method, "contact_stderr": e_c,

@@ -85,7 +85,7 @@ class StageResult:
     reason: str | None = None       # why absent, if absent
     unit: str = "m"
     start_method: str | None = None  # how a boundary was found (e.g. the contact's method:
-    end_method: str | None = None    # "double-layer" | "model" | "force-threshold")
+    end_method: str | None = None    # "double-layer" | "model" | "stage23-fit" | "force-threshold")
 
     def to_dict(self) -> dict:
         d = {"name": self.name, "present": bool(self.present), "start": _num(self.start),

@@ -337,4 +337,4 @@ def test_contact_placed_by_the_stage23_fit_where_no_measurement_places_it(tmp_pa
     assert abs(off) < min(3 * cp.stderr, 15e-9), (off, cp.stderr)
     assert res.stage("II").start == 0.0 and res.stage("II").start_method == "stage23-fit"
     assert res.quality["segmentation_contact"] < -50e-9     # the onset of force, much deeper
-    assert any("places it" in w for w in res.warnings)
+    assert any("places it" in w and "before the onset" in w for w in res.warnings)

@@ -310,8 +310,9 @@ def fit_curve(curve: Curve, settings: FitSettings | None = None) -> FitResult:
             model="Stage II/III fit (the fitted capsule places the contact)")
         curves = {k: CurveData(tuple(map(float, np.asarray(v.x) - dx)), v.y, v.x_unit,
                                v.y_unit, v.label) for k, v in curves.items()}
+        side = "before" if dx >= 0 else "after"     # dx < 0: the force's onset is not the capsule's
         warnings.append(f"the contact is not resolved by a measurement: the Stage II/III fit "
-                        f"places it {dx * 1e9:.3g} nm before the onset of measurable force "
+                        f"places it {abs(dx) * 1e9:.3g} nm {side} the onset of measurable force "
                         f"(+- {e_c * 1e9:.2g} nm, from the fitted capsule: it carries the "
                         "cell model's error)")
     resolved = method != "force-threshold" and (method != "model" or mc.precise)

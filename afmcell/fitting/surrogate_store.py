@@ -311,7 +311,8 @@ CAPSULE_T1_SETTINGS = {"geometry": "sphere", "mesh": "coarse", "steps": 40, "tai
 #: (session 10) one more at the geometric middle of the first cell, 3.4e-6 (0.19 mM): between
 #: 1e-6 and 1.16e-5 the capsule's swelling changes fastest, and a held-out point there
 #: (c0 5.5e22 m^-3) was 1.8 % off at every depth, 0.5 % with c0 on a node (docs/surrogate.md)
-_CV_NODES = np.insert(np.geomspace(1e-6, 1.8e-2, 5), 1, math.sqrt(1e-6 * np.geomspace(1e-6, 1.8e-2, 5)[1]))
+_CV_NODES = np.insert(np.geomspace(1e-6, 1.8e-2, 5), 1,
+                      math.sqrt(1e-6 * np.geomspace(1e-6, 1.8e-2, 5)[1]))
 
 
 def _fe_capsule_t1() -> ForwardModel:

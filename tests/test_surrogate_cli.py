@@ -105,12 +105,13 @@ def test_check_u_range_and_depths_options(tmp_path, capsys):
                              "--nodes", "4", "--json"]) == 0
     capsys.readouterr()
     reps = {}
-    for extra in ((), ("--u-range", "0:0.5"), ("--depths", "nodes")):
+    for extra in ((), ("--u-range", "0:0.5"), ("--depths", "nodes"), ("--u-range", "0.5:inf")):
         assert run_guarded(cli, ["surrogate", "check", str(out), "--n-points", "6", "--json",
                                  *extra]) == 0
         reps[extra] = json.loads(capsys.readouterr().out)
     part, full = reps[("--u-range", "0:0.5")], reps[()]
     assert part["u_range"] == [0.0, 0.5] and full["u_range"] is None
+    assert reps[("--u-range", "0.5:inf")]["u_range"] == [0.5, None]     # open above: null
     assert full["depths"] == "midpoints" and reps[("--depths", "nodes")]["depths"] == "nodes"
     checked = [s for s in part["stages"] if part["stages"][s]["n_points"]]
     assert checked and all(part["stages"][s]["worst"] <= full["stages"][s]["worst"]

@@ -376,7 +376,8 @@ class CheckReport:
                 "forward_time_per_curve_s": self.forward_time_per_curve_s,
                 "worst_point": self.worst_point, "n_failed": self.n_failed,
                 "min_force": self.min_force, "min_force_unit": "N", "depths": self.depths,
-                "u_range": None if self.u_range is None else list(self.u_range)}
+                "u_range": None if self.u_range is None else
+                [float(x) if math.isfinite(x) else None for x in self.u_range]}   # null: open
 
 
 def _forward_chunk(jobs, *, forward):

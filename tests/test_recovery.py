@@ -196,6 +196,27 @@ def test_n_intervals_cover_the_truth_as_the_issue_asks(high_n_recovery):
     assert np.mean(np.abs(_z(high_n_recovery, "N")) > 5) <= 0.1
 
 
+def _stored_fe_fits(tmp_path, runs, condition, names, *, n, seed, box):
+    """Curves made from stored full FE runs (``synth_fe.generate_fe(..., from_runs=runs)``,
+    one bath) and fitted with their cell radius: ``{name: (result, truth)}``; skipped where the
+    runs file is absent."""
+    from afmcell.fitting import synth_fe
+    from afmcell.fitting.pipeline import fit_file
+    from afmcell.fitting.settings import FitSettings
+    from afmcell.fitting.synth import load_truth
+    if not runs.exists():
+        pytest.skip(f"tests/data/{runs.name} is not present")
+    synth_fe.generate_fe(tmp_path, n=n, seed=seed, box=box, from_runs=runs,
+                         conditions=(condition,))
+    out = {}
+    for name in names:
+        path = tmp_path / condition / f"{name}.csv"
+        truth = load_truth(path)
+        out[name] = (next(fit_file(path, FitSettings(cell_radius=truth["contact_model"]["R"]))),
+                     truth)
+    return out
+
+
 def test_double_layer_tail_merged_with_stage2_is_not_read_as_capsule(tmp_path):
     """The high-N box's milliq_001 (N 9.7e24, t_c 227 nm, Eq. 20 231 pN at contact with a
     100 nm Debye length, noise 19 pN): the double layer's tail and the stiff capsule make one
@@ -205,18 +226,9 @@ def test_double_layer_tail_merged_with_stage2_is_not_read_as_capsule(tmp_path):
     present, sigma_c within 10 %, the contact within 10 nm, t_c within 3 standard errors and
     5 %. N (9.7e24) was at the box's 1e25 bound and flagged until session 10; with the box to
     1e27 it is fitted: 1.002e25 +- 2.1e23 (+3.0 %, z = 1.4)."""
-    from afmcell.fitting import synth_fe
-    from afmcell.fitting.pipeline import fit_file
-    from afmcell.fitting.settings import FitSettings
-    from afmcell.fitting.synth import load_truth
-    if not HIGH_N_RUNS.exists():
-        pytest.skip("tests/data/fe_box_runs_highN.npz is not present")
-    synth_fe.generate_fe(tmp_path, n=2, seed=2, box="high-n", from_runs=HIGH_N_RUNS,
-                         conditions=("milliq",))
-    path = tmp_path / "milliq" / "milliq_001.csv"
-    truth = load_truth(path)
+    res, truth = _stored_fe_fits(tmp_path, HIGH_N_RUNS, "milliq", ["milliq_001"], n=2, seed=2,
+                                 box="high-n")["milliq_001"]
     cm = truth["contact_model"]
-    res = next(fit_file(path, FitSettings(cell_radius=cm["R"])))
     assert res.quality["contact_method"] == "double-layer-joint"
     assert res.stage("I").present
     j = res.models["gel"]["double_layer_joint"]
@@ -289,23 +301,15 @@ def test_dense_capsules_above_1e25_recovered_or_flagged(tmp_path):
     milliq_000 (N 1.1e26, t_c 382 nm, K_II 6.9: the composition is 50 % off the FE there)
     reports t_c, N, p, E_e not determinable, with the wall's stiffening as the reason."""
     from afmcell.fitting import synth_fe
-    from afmcell.fitting.pipeline import fit_file
-    from afmcell.fitting.settings import FitSettings
-    from afmcell.fitting.synth import load_truth
-    if not N25_27_RUNS.exists():
-        pytest.skip("tests/data/fe_box_runs_n25_27.npz is not present")
-    box = {**synth_fe.BOX, "N": (1e25, 1e27, "log")}
-    synth_fe.generate_fe(tmp_path, n=5, seed=4, box=box, from_runs=N25_27_RUNS,
-                         conditions=("milliq",))
-    good = tmp_path / "milliq" / "milliq_001.csv"
-    cm = load_truth(good)["contact_model"]
-    res = next(fit_file(good, FitSettings(cell_radius=cm["R"])))
+    fits = _stored_fe_fits(tmp_path, N25_27_RUNS, "milliq", ["milliq_001", "milliq_000"], n=5,
+                           seed=4, box={**synth_fe.BOX, "N": (1e25, 1e27, "log")})
+    res, truth = fits["milliq_001"]
+    cm = truth["contact_model"]
     assert res.models["gel"]["wall"]["K_II"] < 1.5
     for n, tol in (("t_c", 0.05), ("N", 0.10)):
         p = res.parameters[n]
         assert p.status == "fitted" and abs(p.value / cm[n] - 1) < tol, (n, p)
-    bad = tmp_path / "milliq" / "milliq_000.csv"
-    res = next(fit_file(bad, FitSettings(cell_radius=load_truth(bad)["contact_model"]["R"])))
+    res = fits["milliq_000"][0]
     assert res.models["gel"]["wall"]["K_II"] > 3
     for n in ("t_c", "N", "p", "E_e"):
         p = res.parameters[n]
@@ -319,17 +323,8 @@ def test_contact_placed_by_the_stage23_fit_where_no_measurement_places_it(tmp_pa
     error. The Stage II/III fit's t_c places the contact: it is reported from there
     (contact_method "stage23-fit"), within 3 standard errors and 15 nm of the truth, and the
     stages and curves are relative to it."""
-    from afmcell.fitting import synth_fe
-    from afmcell.fitting.pipeline import fit_file
-    from afmcell.fitting.settings import FitSettings
-    from afmcell.fitting.synth import load_truth
-    if not HIGH_N_RUNS.exists():
-        pytest.skip("tests/data/fe_box_runs_highN.npz is not present")
-    synth_fe.generate_fe(tmp_path, n=7, seed=2, box="high-n", from_runs=HIGH_N_RUNS,
-                         conditions=("cacl2",))
-    path = tmp_path / "cacl2" / "cacl2_006.csv"
-    truth = load_truth(path)
-    res = next(fit_file(path, FitSettings(cell_radius=truth["contact_model"]["R"])))
+    res, truth = _stored_fe_fits(tmp_path, HIGH_N_RUNS, "cacl2", ["cacl2_006"], n=7, seed=2,
+                                 box="high-n")["cacl2_006"]
     assert res.parameters["t_c"].status == "fitted"
     assert res.quality["contact_method"] == "stage23-fit" and res.quality["contact_resolved"]
     cp = res.parameters["contact_point"]

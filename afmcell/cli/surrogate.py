@@ -13,15 +13,22 @@ def _progress(done: int, total: int) -> None:
     click.echo(f"\rsurrogate: {done}/{total} chunks", err=True, nl=done == total)
 
 
+def _lo_hi(span: str) -> tuple:
+    """``"LO:HI"`` as two floats (``inf`` allowed); ValueError if it is not that."""
+    lo, sep, hi = span.partition(":")
+    if not sep:
+        raise ValueError(span)
+    return float(lo), float(hi)
+
+
 def _parse_ranges(ranges) -> dict:
     out = {}
     for r in ranges:
         name, sep, span = r.partition("=")
-        lo, sep2, hi = span.partition(":")
         try:
-            if not (sep and sep2 and name):
+            if not (sep and name):
                 raise ValueError
-            out[name.strip()] = (float(lo), float(hi))
+            out[name.strip()] = _lo_hi(span)
         except ValueError:
             raise click.BadParameter(f"{r!r}: expected AXIS=LO:HI, e.g. Nv=3e-5:3e-4",
                                      param_hint="--range") from None
@@ -142,8 +149,7 @@ def check(table, n_points, seed, method, tolerance, workers, scheduler, envelope
     box = _parse_ranges(ranges)
     if u_range is not None:
         try:
-            lo_s, hi_s = u_range.split(":")
-            u_range = (float(lo_s), float(hi_s))
+            u_range = _lo_hi(u_range)
         except ValueError:
             raise click.BadParameter(f"{u_range!r} is not LO:HI (two numbers)",
                                      param_hint="--u-range") from None

@@ -63,6 +63,17 @@ def _shift_stages(stages, dx, e_c):
     return tuple(out)
 
 
+def _fit_contact(dx, e_c, x_c, contact_point, stages, curves, model):
+    """The Stage II/III fit's contact as the reference: its model depth is the measured depth
+    + ``dx``, so the contact lies ``dx`` farther out (error ``e_c``). Returns the moved
+    ``x_c``, ``contact_point``, the stages and curves relative to it, and its ParamResult."""
+    curves = {k: CurveData(tuple(map(float, np.asarray(v.x) - dx)), v.y, v.x_unit, v.y_unit,
+                           v.label) for k, v in curves.items()}
+    cp = contact_point + dx
+    return (x_c + dx, cp, _shift_stages(stages, dx, e_c), curves,
+            ParamResult("contact_point", cp, "m", "fitted", e_c, model=model))
+
+
 def _tag_contact(stages, method):
     """Record how the contact (I -> II boundary: end of I, start of II) was found."""
     from dataclasses import replace
@@ -283,14 +294,12 @@ def fit_curve(curve: Curve, settings: FitSettings | None = None) -> FitResult:
         # measured depth + dx, so it lies dx farther out) becomes the reference
         cs = m23["gel"]["contact_shift"]
         dx, e_c = float(cs["value"]), float(cs["stderr"])
-        x_c, contact_point, method = x_c + dx, contact_point + dx, "double-layer-joint"
-        stages = _tag_contact(_joint_stage1(_shift_stages(stages, dx, e_c), m23["gel"], noise,
-                                            st.threshold, e_c), method)
-        params["contact_point"] = ParamResult(
-            "contact_point", contact_point, "m", "fitted", e_c,
-            model="Stage II/III fit with the double layer free (its end marks the contact)")
-        curves = {k: CurveData(tuple(map(float, np.asarray(v.x) - dx)), v.y, v.x_unit,
-                               v.y_unit, v.label) for k, v in curves.items()}
+        method = "double-layer-joint"
+        x_c, contact_point, stages, curves, params["contact_point"] = _fit_contact(
+            dx, e_c, x_c, contact_point, stages, curves,
+            "Stage II/III fit with the double layer free (its end marks the contact)")
+        stages = _tag_contact(_joint_stage1(stages, m23["gel"], noise, st.threshold, e_c),
+                              method)
         warnings.append("Stage I was not segmented (its double-layer tail merges with Stage "
                         "II); the Stage II/III fit with the double layer free resolves it and "
                         "the contact: sigma_c and the contact point are from that fit")
@@ -303,13 +312,11 @@ def fit_curve(curve: Curve, settings: FitSettings | None = None) -> FitResult:
         # onset of force lies tens of nm after that (a soft capsule's first nm push back
         # below the noise), so the fit's contact is the one reported, with its error
         dx, e_c = float(cs["value"]), float(cs["stderr"])
-        x_c, contact_point, method = x_c + dx, contact_point + dx, "stage23-fit"
-        stages = _tag_contact(_shift_stages(stages, dx, e_c), method)
-        params["contact_point"] = ParamResult(
-            "contact_point", contact_point, "m", "fitted", e_c,
-            model="Stage II/III fit (the fitted capsule places the contact)")
-        curves = {k: CurveData(tuple(map(float, np.asarray(v.x) - dx)), v.y, v.x_unit,
-                               v.y_unit, v.label) for k, v in curves.items()}
+        method = "stage23-fit"
+        x_c, contact_point, stages, curves, params["contact_point"] = _fit_contact(
+            dx, e_c, x_c, contact_point, stages, curves,
+            "Stage II/III fit (the fitted capsule places the contact)")
+        stages = _tag_contact(stages, method)
         side = "before" if dx >= 0 else "after"     # dx < 0: the force's onset is not the capsule's
         warnings.append(f"the contact is not resolved by a measurement: the Stage II/III fit "
                         f"places it {abs(dx) * 1e9:.3g} nm {side} the onset of measurable force "

@@ -109,9 +109,9 @@ def histogram_panel(ax, values: np.ndarray, name: str, unit: str) -> None:
     bins = max(5, min(30, int(np.sqrt(v.size)) + 1))
     lo, hi = float(np.min(v)), float(np.max(v))
     # one value (or all equal): numpy's default range, v +- 0.5, vanishes in float at 1e24
-    half = 0.5 if lo == hi == 0.0 else max(0.5 * (hi - lo), 1e-3 * max(abs(lo), abs(hi)))
+    span = max(hi - lo, 2e-3 * max(abs(lo), abs(hi))) or 1.0
     mid = 0.5 * (lo + hi)
-    ax.hist(v, bins=bins, range=(mid - half, mid + half) if hi - lo < 2 * half else None,
+    ax.hist(v, bins=bins, range=None if hi - lo >= span else (mid - span / 2, mid + span / 2),
             color="C0", alpha=0.75)
     top = ax.get_ylim()[1]
     ax.boxplot(v, positions=[top * 1.12], widths=top * 0.12, manage_ticks=False,

@@ -171,6 +171,11 @@ def test_cli_builds_both_tables_and_checks_their_composition(stand_ins, tmp_path
     assert "+" in rep["sha256"] and rep["n_failed"] == 0
     assert run_guarded(cli, ["surrogate", "check", str(env), "--envelope", str(cap)]) == 1
     assert "composes an fe-capsule" in capsys.readouterr().err
+    # the composition has no FE run of its own: --depths outputs is an error, not nodes
+    assert run_guarded(cli, ["surrogate", "check", str(cap), "--envelope", str(env),
+                             "--n-points", "2", "--depths", "outputs"]) != 0
+    err = capsys.readouterr().err
+    assert "midpoints or nodes" in err and "Traceback" not in err
 
 
 @pytest.mark.bench

@@ -543,6 +543,9 @@ class CompositeSurrogate:
         raise ParameterError(f"fewer than {n} points of the cell box lie inside both tables")
 
     def check_depths(self, params: Mapping, mode: str = "midpoints"):
+        if mode not in ("midpoints", "nodes"):       # no run of its own to read outputs of
+            raise ParameterError(f"check depths of the composed tables must be midpoints or "
+                                 f"nodes, got {mode!r}")
         u = np.linspace(0.02, 1.4, 70)
         if mode == "midpoints":
             u = 0.5 * (u[1:] + u[:-1])

@@ -333,3 +333,39 @@ def test_contact_placed_by_the_stage23_fit_where_no_measurement_places_it(tmp_pa
     assert res.stage("II").start == 0.0 and res.stage("II").start_method == "stage23-fit"
     assert res.quality["segmentation_contact"] < -50e-9     # the onset of force, much deeper
     assert any("places it" in w and "before the onset" in w for w in res.warnings)
+
+
+def test_cacl2_double_layer_under_the_contact_is_not_read_as_capsule(tmp_path):
+    """The double layer's force at contact goes on under the contact (the paper's
+    superposition; 1.2-1.4 pN with a 0.55 nm Debye length and Table 1's charges), below
+    anything Stage I can resolve. Left out of the Stage II/III fit, it read as a thicker,
+    softer capsule touching earlier: on the 13 high-N CaCl2 cells (stored FE runs, noise seed
+    2) t_c's mean pull was +0.65 and N's -0.47, +0.41 to +0.78 for t_c over five noise seeds
+    (t_c coverage 43 % over 44 curves). Now a nuisance with a Gaussian prior (Eq. 20 at contact
+    with Table 1's sigma_c, +-100 %): mean pulls -0.11 and +0.02 on this seed (-0.24 to +0.10
+    for t_c over five; coverage 73 %, docs/inversion.md). sigma_c keeps Stage I's reason."""
+    from afmcell.fitting import synth_fe
+    from afmcell.fitting._stage23_fit import DL_UNDER_CONTACT
+    from afmcell.fitting.pipeline import fit_file
+    from afmcell.fitting.settings import FitSettings
+    from afmcell.physics import double_layer
+    if not HIGH_N_RUNS.exists():
+        pytest.skip("tests/data/fe_box_runs_highN.npz is not present")
+    synth_fe.generate_fe(tmp_path, n=13, seed=2, box="high-n", from_runs=HIGH_N_RUNS,
+                         conditions=("cacl2",))
+    res = recovery.run_recovery(tmp_path)
+    assert res["summary"]["n_curves"] == 13 and res["summary"]["n_errors"] == 0
+    z_t, z_n = _z(res, "t_c"), _z(res, "N")
+    assert len(z_t) >= 8 and len(z_n) >= 8
+    assert abs(np.mean(z_t)) < 0.35 and abs(np.mean(z_n)) < 0.35, (z_t, z_n)
+    for r in res["rows"]:
+        assert r["params"]["sigma_c"]["status"] == "not_determinable"
+        assert "no long-range repulsion" in r["params"]["sigma_c"]["reason"]
+    # the nuisance as the JSON carries it: its prior is Eq. 20 at contact, Table 1's sigma_c
+    path = sorted(tmp_path.rglob("*.csv"))[0]
+    gel = next(fit_file(path, FitSettings())).models["gel"]
+    j = gel[DL_UNDER_CONTACT]
+    a0 = float(double_layer.force_eq20(0.0, -2e-4, 0.555e-9))
+    assert j["prior_mean"] == pytest.approx(a0, rel=0.02) and j["prior_sigma"] == j["prior_mean"]
+    assert 0.5e-12 < a0 < 2e-12 and "double_layer_joint" not in gel
+    assert 0.0 <= j["force_at_contact"] <= j["box"][1]

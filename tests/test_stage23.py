@@ -499,3 +499,34 @@ def test_systematic_tilt_is_marginalised_about_zero():
     expect = np.linalg.inv(G.T @ G - np.outer(u, u) / (1 / sigma ** 2 + c @ c))
     assert np.allclose(cov, expect, rtol=1e-5)
     assert rep["capsule_tilt"]["posterior_sigma"] < sigma      # the data constrain a tilt
+
+
+def test_free_double_layer_prior_holds_an_amplitude_the_data_do_not_tell():
+    """``double_layer_free["prior"] = (mean, sigma)``: a Gaussian prior on the amplitude (the
+    short Debye length's force at contact under an unresolved Stage I, _stage23_fit). On a
+    curve with no double layer and a 0.5 nm decay (a step at the contact, which the toy's
+    capsule start hides) a tight prior at 5 pN holds the amplitude there and one at zero holds
+    it at zero, with t_c back at the truth; a prior with no width or a mean outside the box is
+    a ParameterError."""
+    d, f = _tail_data(23, shift=0.0, A=0.0)
+    fix = {"E_e": TRUE["E_e"], "p": TRUE["p"]}
+    kw = dict(noise=NOISE, starts=3, seed=0, fix=fix, compare=False,
+              contact={"lo": -50e-9, "hi": 200e-9})
+    tight = stage23.fit_stage23(d, f, toy_contact, double_layer_free={
+        "decay": 0.5e-9, "max": 100e-12, "prior": (5e-12, 0.2e-12)}, **kw)
+    j = tight.models["gel"]["double_layer_joint"]
+    assert abs(j["force_at_contact"] - 5e-12) < 0.2e-12 and j["stderr"] < 0.25e-12
+    # without a prior the data take 4.8 +- 1.4 pN here (a step at the contact and a capsule
+    # 19 nm thinner: the valley the prior is for); a tight prior at zero holds it at zero
+    free = stage23.fit_stage23(d, f, toy_contact, double_layer_free={
+        "decay": 0.5e-9, "max": 100e-12}, **kw)
+    assert free.models["gel"]["double_layer_joint"]["force_at_contact"] > 3e-12
+    zero = stage23.fit_stage23(d, f, toy_contact, double_layer_free={
+        "decay": 0.5e-9, "max": 100e-12, "prior": (0.0, 0.2e-12)}, **kw)
+    assert zero.models["gel"]["double_layer_joint"]["force_at_contact"] < 0.2e-12
+    assert abs(zero.parameters["t_c"].value - TRUE["t_c"]) < 3 * zero.parameters["t_c"].stderr
+    from afmcell.errors import ParameterError
+    for bad in ((5e-12, 0.0), (200e-12, 1e-12), (5e-12,)):
+        with pytest.raises(ParameterError):
+            stage23.fit_stage23(d, f, toy_contact, double_layer_free={
+                "decay": 0.5e-9, "max": 100e-12, "prior": bad}, **kw)

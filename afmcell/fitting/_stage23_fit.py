@@ -56,6 +56,20 @@ MODEL = f"Stage II/III fit (envelope: FE table; {CAPSULE_LABEL})"
 DL_JOINT_MIN_DECAY = 5e-9
 DL_JOINT_MIN_STEPS = 5.0
 DL_JOINT_MIN_SNR = 3.0
+#: the double layer under the contact of a curve without a Stage I fit whose Debye length is
+#: too short for the joint fit (100 mM CaCl2: 0.55 nm): Eq. 20's force at contact goes on under
+#: the contact (the paper's superposition), below the resolvable level (Stage I absent: under
+#: ``resolvable`` x noise) but not zero. Left out, 1.2-1.4 pN in the FE-made CaCl2 curves
+#: read as a thicker, softer capsule touching earlier: t_c +0.3 to +12 %, N -0.6 to -11 % on
+#: noise-free copies of the 13 high-N CaCl2 cells fitted with a 5 pN noise (the same fits of
+#: the FE runs without it: within 0.6 %). A tail that short spans no sampling step before the
+#: contact, so the data bound it only by the step it makes there, which a soft capsule's first
+#: nanometres mimic (a free amplitude took 6-30 pN and t_c 7-20 % thin with small errors on
+#: noisy FE-made CaCl2 curves). So it is a nuisance with a Gaussian prior: Eq. 20 at contact
+#: with Table 1's sigma_c (theory.md §5: "below 2 pN even at contact"), times
+#: (1 +- DL_UNDER_CONTACT_REL) (docs/inversion.md, session 11)
+DL_UNDER_CONTACT = "double_layer_under_contact"
+DL_UNDER_CONTACT_REL = 1.0
 #: the composed cell model is validated against full capsule-on-envelope FE runs up to this
 #: stiffening of the wall by the bonded capsule, K_II (docs/highn_coupling.md, 15 runs at N
 #: 1.4e25-4.8e26: Stage III within 2-5 % median up to K_II 2.84; 11-12 % at 4.5-4.7, 52 % at
@@ -106,6 +120,15 @@ def joint_double_layer(fit1, prior, decay, step) -> bool:
     if fit1.status == "fitted" or prior is None or "hi" not in prior or not decay:
         return False
     return decay >= max(DL_JOINT_MIN_DECAY, DL_JOINT_MIN_STEPS * (step or 0.0))
+
+
+def under_contact_double_layer(fit1, prior, decay) -> bool:
+    """Whether the Stage II/III fit carries the double layer's force at contact as a nuisance
+    (:data:`DL_UNDER_CONTACT`): Stage I was not fitted, the contact is not measured and the
+    Debye length is known and shorter than ``DL_JOINT_MIN_DECAY`` (a high ionic strength; a
+    longer one is :func:`joint_double_layer`'s or, sampled too coarsely for it, left out)."""
+    return (fit1.status != "fitted" and prior is not None and "hi" in prior and bool(decay)
+            and decay < DL_JOINT_MIN_DECAY)
 
 
 def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact=None,
@@ -169,29 +192,53 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
 
     scale = _stage3_noise_scale(d, f, noise, None if no3 else s3.start)
     dl_free = None
+    # the free double layer's amplitude (the force at contact) is at most the force where
+    # Stage III begins
+    upto = d <= -float(s3.start) if not no3 and s3.start is not None else np.ones_like(d, bool)
+    a_max = 1.2 * max(float(np.max(f[upto])), 3.0 * noise)
     if joint_double_layer(fit1, prior, debye_length, sampling_step):
-        # its amplitude (the force at contact) is at most the force where Stage III begins
-        upto = d <= -float(s3.start) if not no3 and s3.start is not None else np.ones_like(d, bool)
-        dl_free = {"decay": float(debye_length),
-                   "max": 1.2 * max(float(np.max(f[upto])), 3.0 * noise)}
+        dl_free = {"decay": float(debye_length), "max": a_max}
         # the onset of force may then be the double layer's: the contact may lie as far
         # after it as the tail of the largest double layer stands above the noise
         prior = dict(prior, lo=min(prior["lo"], -float(debye_length)
                                    * math.log(max(dl_free["max"] / noise, math.e))))
+    elif under_contact_double_layer(fit1, prior, debye_length):
+        a0 = float(dl_physics.force(st.model, 0.0, PARAMS["sigma_c"].default,
+                                    float(debye_length), sigma_t=st.sigma_t, R_t=R_t,
+                                    eps_r=st.eps_r, half_angle=half_angle))
+        if 0 < a0 < a_max:
+            dl_free = {"decay": float(debye_length), "max": a_max, "role": DL_UNDER_CONTACT,
+                       "prior": (a0, DL_UNDER_CONTACT_REL * a0)}
 
     def hertz(dd, E):
         return 4.0 / 3.0 * E / (1 - nu_c ** 2) * math.sqrt(R_t) * np.asarray(dd) ** 1.5
+    kw23 = dict(noise=noise, fix=fix, priors=priors or None,
+                seed=st.seed if st.seed is not None else 0, double_layer=dl,
+                other_params={"R": R}, hertz=hertz, model_rel_error=MODEL_REL_ERROR,
+                systematic={"capsule_scale": CAPSULE_SCALE_ERROR,
+                            "capsule_tilt": CAPSULE_TILT_ERROR},
+                contact=prior, noise_scale=scale,
+                onset=(-float(s3.start) + FILM_GUESS) if not no3 and s3.start is not None
+                and s3.start < 0 else None)
     try:
-        res = fit_stage23(d, f, model, noise=noise, fix=fix, priors=priors or None,
-                          starts=st.stage23_starts, seed=st.seed if st.seed is not None else 0,
-                          double_layer=dl, other_params={"R": R},
-                          profile=bool(st.stage23_profile), hertz=hertz,
-                          model_rel_error=MODEL_REL_ERROR,
-                          systematic={"capsule_scale": CAPSULE_SCALE_ERROR,
-                                      "capsule_tilt": CAPSULE_TILT_ERROR},
-                          contact=prior, noise_scale=scale,
-                          onset=(-float(s3.start) + FILM_GUESS) if not no3 and s3.start is not None
-                          and s3.start < 0 else None, double_layer_free=dl_free)
+        if dl_free and dl_free.get("role") == DL_UNDER_CONTACT:
+            # the search without the nuisance, then the nuisance freed from its optimum: a
+            # continuation, so that a term the data barely tell does not reroute the search
+            first = fit_stage23(d, f, model, starts=st.stage23_starts, profile=False,
+                                compare=False, **kw23)
+            if first.parameters["t_c"].status == "fitted":
+                start = {**first.best, "A_dl": dl_free["prior"][0]}
+                res = fit_stage23(d, f, model, starts=1, initial=start, double_layer_free=dl_free,
+                                  profile=bool(st.stage23_profile), **kw23)
+            else:    # t_c not told by Stage II: neither is a pN under the contact; not fitted
+                res = fit_stage23(d, f, model, starts=1, initial=first.best,
+                                  profile=bool(st.stage23_profile), **kw23)
+                res.models["gel"][DL_UNDER_CONTACT] = {"fitted": False, "reason": (
+                    "t_c is not determined by Stage II (" + str(first.parameters["t_c"].reason)
+                    + "): the double layer's pN under the contact is not fitted either")}
+        else:
+            res = fit_stage23(d, f, model, starts=st.stage23_starts, double_layer_free=dl_free,
+                              profile=bool(st.stage23_profile), **kw23)
     except AfmcellError as err:
         return (_all_nd(f"the Stage II/III fit failed: {err}"), *empty)
     if st.refine == "fe" and res.parameters["t_c"].value is not None:
@@ -204,6 +251,14 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
         warnings.append("--refine fe not run: t_c is not determined by the surrogate fit, so "
                         "there is no optimum to polish (fix t_c to refine the others)")
     gel = res.models["gel"]
+    if dl_free and dl_free.get("role") == DL_UNDER_CONTACT and gel.get("double_layer_joint"):
+        # a nuisance, not Stage I: sigma_c and the contact are not read from it
+        gel[DL_UNDER_CONTACT] = dict(gel.pop("double_layer_joint"), fitted=True, note=(
+            "the double layer's force at contact (Eq. 20 at h = 0, the paper's superposition) "
+            "under the contact, where Stage I is not resolved: a nuisance with a Gaussian "
+            "prior, Eq. 20 at contact with Table 1's sigma_c +- "
+            f"{100 * DL_UNDER_CONTACT_REL:.0f} %; its error is carried by t_c, N and the "
+            "contact"), prior_mean=dl_free["prior"][0], prior_sigma=dl_free["prior"][1])
     gel.update(model.describe(), cell_radius=R, cell_radius_source=R_src, c0_source=c0_src,
                double_layer_after_contact=F_dl0, held_at_table1=held,
                stage1_baseline_after_contact={"at_contact": b0, "tilt": b1})

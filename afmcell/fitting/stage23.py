@@ -33,7 +33,7 @@ import numpy as np
 
 from ..errors import ConvergenceError, InputError, ParameterError
 from ..params import PARAMS
-from . import identify
+from . import _dl_free, identify
 from .model_compare import compare_stage2
 from .profile import (E_E_MODEL_REL_ERROR, VALLEY_RESTART_DROP, e_e_error, p_model_error,
                       profile_interval)
@@ -182,7 +182,9 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     contact and ``A`` after it (the paper's superposition), with its amplitude ``A`` (the force
     at contact) fitted in ``[0, A_max]``: for a curve whose Stage I was not segmented because
     its tail merges with Stage II (a long Debye length and a stiff capsule), where a double
-    layer left out would be read as capsule. Its amplitude and error are in
+    layer left out would be read as capsule; with ``"prior": (mean, sigma)`` also a Gaussian
+    prior on ``A`` (a short Debye length's force at contact under an unresolved Stage I, whose
+    size only Eq. 20 with an assumed ``sigma_c`` tells). Its amplitude and error are in
     ``models[model_name]["double_layer_joint"]``. ``systematic``: ``{name: sigma}``, model
     parameters with a known systematic error ``sigma``: relative scales (1 as fitted, e.g.
     the capsule table's ``capsule_scale``, cell_model.CAPSULE_SCALE_ERROR) and, named
@@ -219,13 +221,11 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
             if not lo < hi:
                 raise ParameterError("contact range needs lo < hi")
             coords["dx"] = _Coord("dx", lo, hi, "lin")
-    lam_free = None
+    lam_free, a_prior = None, None
     if double_layer_free:
-        lam_free, a_max = float(double_layer_free["decay"]), float(double_layer_free["max"])
-        if not (lam_free > 0 and a_max > 0 and math.isfinite(lam_free * a_max)):
-            raise ParameterError("double_layer_free needs a positive decay and max")
+        lam_free, a_max, a_prior = _dl_free.parse(double_layer_free)
         coords["A_dl"] = _Coord("A_dl", 0.0, a_max, "lin")
-    model, dl_free = _with_free_double_layer(model, lam_free)
+    model, dl_free = _dl_free.with_free_double_layer(model, lam_free)
 
     def total(params, depth):                  # the cell model plus the free double layer
         out = np.asarray(model(params, depth), dtype=float)
@@ -250,13 +250,15 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                 prm = physical(qvals) if not extra else {**physical(qvals), **extra}
                 m = np.asarray(total(prm, d), dtype=float) + dl
         except (ParameterError, ConvergenceError):      # outside the table, a failed run
-            return np.full(d.size + (sig_c is not None), BAD_RESIDUAL)
+            return np.full(d.size + (sig_c is not None) + (a_prior is not None), BAD_RESIDUAL)
         # the forward model's own (measured) relative error, in quadrature with the noise
         sig = np.sqrt(noise_pt ** 2 + (model_rel_error * m) ** 2) if model_rel_error \
             else noise_pt
         r = (f - m) / sig
         if sig_c is not None:                          # the contact's Gaussian prior
             r = np.append(r, coords["dx"].x(qvals["dx"]) / sig_c)
+        if a_prior is not None:                        # the double layer's Gaussian prior
+            r = np.append(r, (coords["A_dl"].x(qvals["A_dl"]) - a_prior[0]) / a_prior[1])
         return np.where(np.isfinite(r), r, BAD_RESIDUAL)
 
     def userfcn(params):
@@ -481,23 +483,6 @@ def _shifted(model):
         dx = float(p.pop("dx", 0.0))
         return model(p, np.asarray(depth, dtype=float) + dx)
     return shifted
-
-
-def _with_free_double_layer(model, decay):
-    """``(cell, term)``: the cell model without the free double layer's amplitude ``A_dl``
-    (which it does not know), and the free double layer ``A_dl exp(-h/decay)`` at the
-    separation ``h = max(-(depth + dx), 0)`` (constant ``A_dl`` after the fitted contact);
-    ``(model, None)`` without one."""
-    if decay is None:
-        return model, None
-
-    def cell(params, depth):
-        return model({k: v for k, v in params.items() if k != "A_dl"}, depth)
-
-    def term(params, depth):
-        z = np.asarray(depth, dtype=float) + float(params.get("dx", 0.0))
-        return float(params["A_dl"]) * np.exp(-np.clip(-z, 0.0, None) / decay)
-    return cell, term
 
 
 def _joint_dl_entry(best, se, decay, coord, noise) -> dict:

@@ -530,3 +530,32 @@ def test_free_double_layer_prior_holds_an_amplitude_the_data_do_not_tell():
         with pytest.raises(ParameterError):
             stage23.fit_stage23(d, f, toy_contact, double_layer_free={
                 "decay": 0.5e-9, "max": 100e-12, "prior": bad}, **kw)
+
+
+def test_double_layer_level_error_is_carried_by_n():
+    """``double_layer_level`` with the ``systematic`` nuisance ``double_layer_scale``: the
+    Stage I fit's error on the double layer's force at contact (constant under the contact) is
+    carried into N's error, and N's optimum does not move. Checked against an independent
+    slow computation: refitting with the level moved by +-1 % gives dN/ds, and the marginal
+    variance must be se0^2 + (dN/ds sigma_s)^2, sigma_s the scale's error the data leave."""
+    level, s_rel = 250e-12, 0.02
+    d, f = data(31, dl=lambda dd: np.full_like(dd, level))
+    kw = dict(noise=NOISE, starts=1, initial=TRUE, fix={"E_e": TRUE["E_e"], "p": TRUE["p"]},
+              compare=False)
+
+    def fit(lvl, systematic=None):
+        return stage23.fit_stage23(d, f, toy, double_layer=lambda dd: np.full_like(dd, lvl),
+                                   double_layer_level=lvl, systematic=systematic, **kw)
+    r0 = fit(level)
+    rm = fit(level, {"double_layer_scale": s_rel})
+    n0, nm = r0.parameters["N"], rm.parameters["N"]
+    assert nm.value == pytest.approx(n0.value, rel=1e-9)
+    rep = rm.models["gel"]["systematic"]["double_layer_scale"]
+    assert rep["prior_sigma"] == s_rel and rep["posterior_sigma"] <= s_rel
+    lo, hi = fit(level * 0.99).best["N"], fit(level * 1.01).best["N"]
+    dn_ds = (hi - lo) / 0.02
+    # Var(N) = E[Var(N | s)] + Var(E[N | s]): the conditional error plus the shift of the
+    # optimum with s times the scale's error left by the data
+    shift = dn_ds * rep["posterior_sigma"]
+    assert abs(shift) > 0.5 * n0.stderr                # the level matters here
+    assert nm.stderr == pytest.approx(math.hypot(n0.stderr, shift), rel=0.1)

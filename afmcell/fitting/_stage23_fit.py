@@ -212,11 +212,16 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
 
     def hertz(dd, E):
         return 4.0 / 3.0 * E / (1 - nu_c ** 2) * math.sqrt(R_t) * np.asarray(dd) ** 1.5
+    systematic = {"capsule_scale": CAPSULE_SCALE_ERROR, "capsule_tilt": CAPSULE_TILT_ERROR}
+    if F_dl0 and fit1.sigma_c_stderr_fit and fit1.sigma_c:
+        # the Stage I fit's own error on the force at contact (F0 ~ sigma_c at a given contact;
+        # the contact's error is the fit's dx prior), carried by t_c and N: left out, Milli-Q's
+        # N errors were 1.24x too small (pull std over 39 high-N curves, session 11)
+        systematic["double_layer_scale"] = float(fit1.sigma_c_stderr_fit / abs(fit1.sigma_c))
     kw23 = dict(noise=noise, fix=fix, priors=priors or None,
                 seed=st.seed if st.seed is not None else 0, double_layer=dl,
-                other_params={"R": R}, hertz=hertz, model_rel_error=MODEL_REL_ERROR,
-                systematic={"capsule_scale": CAPSULE_SCALE_ERROR,
-                            "capsule_tilt": CAPSULE_TILT_ERROR},
+                double_layer_level=F_dl0, other_params={"R": R}, hertz=hertz,
+                model_rel_error=MODEL_REL_ERROR, systematic=systematic,
                 contact=prior, noise_scale=scale,
                 onset=(-float(s3.start) + FILM_GUESS) if not no3 and s3.start is not None
                 and s3.start < 0 else None)

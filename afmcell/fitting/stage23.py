@@ -153,7 +153,8 @@ _NOT_REPEATED = ("depth", "force", "model", "noise", "initial", "starts", "_rest
 def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | None = None,
                 fix: Mapping | None = None, priors: Mapping | None = None,
                 initial: Mapping | None = None, starts: int = 4, seed: int | None = 0,
-                double_layer: Callable | None = None, other_params: Mapping | None = None,
+                double_layer: Callable | None = None, double_layer_level: float = 0.0,
+                other_params: Mapping | None = None,
                 profile=False, compare: bool = True, hertz: Callable | None = None,
                 corr_threshold: float = 0.95, rel_stderr_max: float = 0.5,
                 max_nfev: int = 400, model_name: str = "gel",
@@ -177,6 +178,9 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     does not find. ``noise_scale``: a per-point factor (>= 1) on ``noise``: the separation
     carries the deflection's noise, so where the force rises at a slope ``s`` its noise is
     ``noise (1 + s/k)`` for a cantilever of stiffness ``k`` (errors in both variables).
+    ``double_layer_level``: the double layer's force at contact [N] within ``double_layer``
+    (constant after the contact): a ``systematic`` nuisance ``double_layer_scale`` (1 as
+    fitted) scales it, so that the Stage I fit's error on it is carried by the others.
     ``double_layer_free``: ``{"decay": lambda_D, "max": A_max}``: the double-layer force as a
     free term, ``A exp(-h/lambda_D)`` at the separation ``h = -(depth + dx)`` before the fitted
     contact and ``A`` after it (the paper's superposition), with its amplitude ``A`` (the force
@@ -247,8 +251,10 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     def resid_q(qvals, extra: Mapping | None = None) -> np.ndarray:
         try:
             with np.errstate(all="ignore"):
+                extra = dict(extra or {})
+                lvl = double_layer_level * (extra.pop("double_layer_scale", 1.0) - 1.0)
                 prm = physical(qvals) if not extra else {**physical(qvals), **extra}
-                m = np.asarray(total(prm, d), dtype=float) + dl
+                m = np.asarray(total(prm, d), dtype=float) + dl + lvl
         except (ParameterError, ConvergenceError):      # outside the table, a failed run
             return np.full(d.size + (sig_c is not None) + (a_prior is not None), BAD_RESIDUAL)
         # the forward model's own (measured) relative error, in quadrature with the noise

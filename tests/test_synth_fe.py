@@ -140,3 +140,28 @@ def test_generate_cli_box_name(tmp_path, monkeypatch, capsys):
     capsys.readouterr()
     assert run_guarded(cli, ["generate", str(tmp_path / "h"), "--box-name", "high-n"]) != 0
     assert "need --forward fe" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("name, runs, n, seed, lo, hi", [
+    ("dense", "fe_box_runs_n25_27.npz", 5, 4, 1e25, 1e27),
+    ("dense-n26", "fe_box_runs_n26.npz", 3, 3, 3e25, 3e26)])
+def test_dense_boxes_rewrite_the_stored_dense_runs(tmp_path, name, runs, n, seed, lo, hi):
+    """`afmcell generate --forward fe --box-name dense|dense-n26 --from-runs` rewrites the 15
+    stored dense FE cells (N 1.4e25-4.8e26: the study of docs/inversion.md, "FE-made curves
+    above 1e25") without the FE: the named box draws the very cells the runs were made for."""
+    from afmcell.cli import cli
+    from afmcell.cli._common import run_guarded
+    from pathlib import Path
+    path = Path(__file__).parent / "data" / runs
+    if not path.exists():
+        pytest.skip(f"tests/data/{runs} is not present")
+    out = tmp_path / name
+    assert run_guarded(cli, ["generate", str(out), "--forward", "fe", "--box-name", name,
+                             "-n", str(n), "--seed", str(seed), "--from-runs", str(path),
+                             "--noise-seed", str(100 * seed + 1)]) == 0
+    truths = [json.loads(p.read_text()) for p in sorted(out.rglob("*.truth.json"))]
+    assert len(truths) == len([1 for v in synth_fe.load_runs(path).values()
+                               if not isinstance(v[1], str)])
+    for t in truths:
+        N = t["contact_model"]["N"]
+        assert lo <= N <= hi and t["noise_seed"] == 100 * seed + 1

@@ -51,8 +51,13 @@ BOX_EXTRA_DEPTH = 45e-9
 #: :data:`BOX` with ``N`` in 1e24-1e25 m^-3, where the capsule's Stage II force stands above
 #: 5-20 pN of noise (tests/data/fe_box_runs_highN.npz: the recovery of ``N``)
 BOX_HIGH_N = {**BOX, "N": (1e24, 1e25, "log")}
+#: :data:`BOX` with ``N`` in 1e25-1e27 and 3e25-3e26 m^-3: dense capsules, up to and beyond
+#: the composed cell model's validated wall stiffening (tests/data/fe_box_runs_n25_27.npz,
+#: ``-n 5 --seed 4``; fe_box_runs_n26.npz, ``-n 3 --seed 3``; docs/highn_coupling.md)
+BOX_DENSE = {**BOX, "N": (1e25, 1e27, "log")}
+BOX_DENSE_N26 = {**BOX, "N": (3e25, 3e26, "log")}
 #: the named boxes of ``afmcell generate --forward fe --box NAME``
-BOXES = {"recovery": BOX, "high-n": BOX_HIGH_N}
+BOXES = {"recovery": BOX, "high-n": BOX_HIGH_N, "dense": BOX_DENSE, "dense-n26": BOX_DENSE_N26}
 
 
 def _box(box) -> dict:

@@ -2,6 +2,8 @@
 surrogate-vs-FE benchmark (`afmcell bench surrogate`) on the stored FE runs of the samples."""
 import json
 
+import math
+
 import numpy as np
 import pytest
 
@@ -293,6 +295,61 @@ def test_wall_validity_flags_a_stiffening_capsule_and_leaves_the_others():
         assert bool(warnings) is flagged
 
 
+def test_wall_validity_counts_the_error_of_k_ii():
+    """_wall_validity flags a fit whose K_II is within two standard errors of K_II_VALID, the
+    error from the fitted parameters' relative errors and correlations (linearised in the
+    logarithms): a wall K_II = 2.5 (E_e / 1e8)^-1/2 (t_c / 100 nm)^1/2 has dK/dln = -+1.25;
+    with both errors 12 % it is flagged when the two are anticorrelated (sigma_K 0.3, K + 2
+    sigma 3.1), not when they are independent (0.21: 2.92) or move together (0); K_II and
+    its error are recorded."""
+    from types import SimpleNamespace
+    from afmcell.fitting._stage23_fit import K_II_VALID, _wall_validity
+    from afmcell.fitting.results import ParamResult
+
+    def wall(best):
+        return {"K_II": 2.5 * (best["E_e"] / 1e8) ** -0.5 * (best["t_c"] / 1e-7) ** 0.5,
+                "K_III": 1.1, "E_c": 3e5}
+    model = SimpleNamespace(wall=wall)
+    best = {"t_c": 1e-7, "N": 1e25, "p": 5e4, "E_e": 1e8}
+    params = {n: ParamResult(n, best[n], "", "fitted", stderr=0.2 * best[n]) for n in best}
+    ident = {n: {"relative_stderr": 0.12} for n in ("t_c", "E_e")}
+    for rho, flagged in ((-1.0, True), (1.0, False), (0.0, False)):
+        gel, warnings = {"identifiability": ident}, []
+        out = _wall_validity(params, model, best, gel, warnings, {"t_c|E_e": rho})
+        se = gel["wall"]["K_II_stderr"]
+        assert gel["wall"]["K_II"] == pytest.approx(2.5)
+        assert se == pytest.approx(1.25 * 0.12 * math.sqrt(2 - 2 * rho), abs=1e-3)
+        assert (out["t_c"].status == "not_determinable") is flagged, (rho, se)
+        if flagged:
+            assert "within two standard errors" in out["t_c"].reason
+            assert f"the {K_II_VALID:g}x" in out["t_c"].reason
+
+
+def test_strain_validity_flags_a_fit_beyond_the_validated_turgor_strain():
+    """_strain_validity: a fitted cell whose turgor strain p R/(E_e t_e) exceeds S_VALID (0.15,
+    where the composed model stops being validated against the full FE) reports no t_c, N, p,
+    E_e (a fixed one stays fixed), with the strain in the reason and in gel["turgor_strain"];
+    below it nothing changes. The 6 dense Milli-Q mimics of docs/inversion.md sit at 0.30."""
+    from types import SimpleNamespace
+    from afmcell.fitting._stage23_fit import S_VALID, _strain_validity
+    from afmcell.fitting.results import ParamResult
+    model = SimpleNamespace(base={"t_e": 26e-9})
+    params = {n: ParamResult(n, 1.0, "", "fitted", stderr=0.1) for n in ("t_c", "N", "p")}
+    params["E_e"] = ParamResult("E_e", 1e7, "Pa", "fixed")
+    for E_e, flagged in ((1e7, True), (1e8, False)):
+        best = {"t_c": 2e-7, "N": 5e24, "p": 2e5, "E_e": E_e, "R": 4e-7}
+        gel, warnings = {}, []
+        out = _strain_validity(params, model, best, gel, warnings)
+        s = 2e5 * 4e-7 / (E_e * 26e-9)
+        assert gel["turgor_strain"]["value"] == pytest.approx(s)
+        assert gel["turgor_strain"]["valid_max"] == S_VALID
+        assert out["E_e"].status == "fixed" and bool(warnings) is flagged
+        for n in ("t_c", "N", "p"):
+            assert (out[n].status == "not_determinable") is flagged
+        if flagged:
+            assert f"{s:.3g}" in out["t_c"].reason and "turgor strain" in out["t_c"].reason
+
+
 def test_dense_capsules_above_1e25_recovered_or_flagged(tmp_path):
     """The fit's box reaches N = 1e27 (session 10). Two stored full FE cells of
     tests/data/fe_box_runs_n25_27.npz (seed 4), Milli-Q: milliq_001 (N 1.4e25, t_c 155 nm,
@@ -369,3 +426,40 @@ def test_cacl2_double_layer_under_the_contact_is_not_read_as_capsule(tmp_path):
     assert j["prior_mean"] == pytest.approx(a0, rel=0.02) and j["prior_sigma"] == j["prior_mean"]
     assert 0.5e-12 < a0 < 2e-12 and "double_layer_joint" not in gel
     assert 0.0 <= j["force_at_contact"] <= j["box"][1]
+
+
+def test_composition_is_validated_to_the_turgor_strain_s_valid():
+    """The measurement behind _validity.S_VALID (docs/inversion.md, session 11): 19 full FE
+    runs with soft envelopes (E_e 5-50 MPa, tests/data/fe_box_runs_soft.npz, `afmcell generate
+    --forward fe --box-name soft -n 10 --seed 11`), the cell model at each run's own cell.
+    With K_II <= 3: every run at s = p R/(E_e t_e) <= S_VALID within 3.5 % (median, Stage II
+    and III; measured at most 3.4 %), and at least two of those beyond it 9 % or more off in
+    Stage III (measured 9.2, 11.9, 14.2 and 4.3 %). The 76 recovery-box runs all have
+    s <= 0.105."""
+    from afmcell.fitting._validity import K_II_VALID, S_VALID
+    from afmcell.fitting.cell_model import CellModel, composition_errors
+    from afmcell.fitting.synth_fe import load_runs
+    from afmcell.params import medium
+    path = BOX_RUNS.with_name("fe_box_runs_soft.npz")
+    if not path.exists():
+        pytest.skip("tests/data/fe_box_runs_soft.npz is not present")
+    models = {b: CellModel(c0=medium(b).c0, R_t=20e-9, half_angle=math.radians(15))
+              for b in ("milliq", "cacl2")}
+    inside, beyond, n = [], [], 0
+    for (cond, _), (cell, run) in load_runs(path).items():
+        if isinstance(run, str):
+            continue
+        n += 1
+        m = models[cond]
+        if m.wall(cell)["K_II"] > K_II_VALID:
+            continue
+        e = composition_errors(run, cell, medium(cond).c0, model=m)
+        s = cell["p"] * cell["R"] / (cell["E_e"] * 26e-9)
+        meds = [e[k]["median"] for k in ("II", "III") if e[k]]
+        (inside if s <= S_VALID else beyond).append((max(meds), e["III"]["median"]))
+    assert n == 19 and len(inside) >= 8 and len(beyond) >= 3
+    assert max(a for a, _ in inside) < 0.035, inside
+    assert sum(b >= 0.09 for _, b in beyond) >= 2, beyond
+    s_box = [c["p"] * c["R"] / (c["E_e"] * 26e-9)
+             for c, r in load_runs(BOX_RUNS).values() if not isinstance(r, str)]
+    assert max(s_box) < 0.105

@@ -25,11 +25,11 @@ import click
 @click.option("--box", is_flag=True,
               help="with --forward fe: draw t_c, N, p, E_e, R over the recovery box "
                    "(docs/inversion.md) instead of around the condition's cell")
-@click.option("--box-name", type=click.Choice(["recovery", "high-n", "dense", "dense-n26"]),
-              default=None,
+@click.option("--box-name", type=click.Choice(["recovery", "high-n", "dense", "dense-n26",
+                                               "soft"]), default=None,
               help="which box with --box (implies it): 'recovery' (the default: N 3e22-1e24 "
-                   "m^-3), 'high-n' (the same box with N 1e24-1e25), 'dense' (N 1e25-1e27) "
-                   "or 'dense-n26' (N 3e25-3e26)")
+                   "m^-3), 'high-n' (the same box with N 1e24-1e25), 'dense' (N 1e25-1e27), "
+                   "'dense-n26' (N 3e25-3e26) or 'soft' (E_e 5-50 MPa, N 1e23-1e26)")
 @click.option("--from-runs", type=click.Path(exists=True, dir_okay=False), default=None,
               help="with --forward fe: rewrite the curves from stored FE runs (an "
                    "OUT_DIR/fe_runs.npz of an earlier run) instead of running the FE")

@@ -33,6 +33,8 @@ from ..params import PARAMS, medium as get_medium
 from ..physics import double_layer as dl_physics
 from .cell_model import CAPSULE_LABEL, CAPSULE_SCALE_ERROR, CAPSULE_TILT_ERROR, CellModel
 from .results import CurveData, ParamResult
+from . import _validity
+from ._validity import K_II_VALID, S_VALID  # noqa: F401 (re-exported)
 from .stage23 import DEFAULT_BOX, NAMES, _coords, at_bound, fit_stage23
 
 MIN_POINTS = 20
@@ -70,11 +72,6 @@ DL_JOINT_MIN_SNR = 3.0
 #: (1 +- DL_UNDER_CONTACT_REL) (docs/inversion.md, session 11)
 DL_UNDER_CONTACT = "double_layer_under_contact"
 DL_UNDER_CONTACT_REL = 1.0
-#: the composed cell model is validated against full capsule-on-envelope FE runs up to this
-#: stiffening of the wall by the bonded capsule, K_II (docs/highn_coupling.md, 15 runs at N
-#: 1.4e25-4.8e26: Stage III within 2-5 % median up to K_II 2.84; 11-12 % at 4.5-4.7, 52 % at
-#: 6.9; Stage II's worst point 12-47 % from 4.5 on): a fit beyond it reports no t_c, N, p, E_e
-K_II_VALID = 3.0
 
 
 def _nd(name, reason):
@@ -283,7 +280,8 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
         params = _bounds(params, res.best, priors, fix, model, contact_measured=measured)
         params = _separability(params, res, redchi, warnings)
         params = _with_stiffness(params, res)
-        params = _wall_validity(params, model, res.best, gel, warnings)
+        params = _wall_validity(params, model, res.best, gel, warnings, res.correlations)
+        params = _strain_validity(params, model, res.best, gel, warnings)
     n_box = gel["box"].get("N")
     if params["N"].status == "fitted" and n_box and "N" not in priors:
         # docs/highn_coupling.md: a capsule denser than the box can be mimicked by a thicker,
@@ -462,26 +460,14 @@ def _bounds(params, best, priors, fix, model, contact_measured: bool = True):
     return out
 
 
-def _wall_validity(params, model, best, gel, warnings):
-    """``t_c``, ``N``, ``p``, ``E_e`` not determinable where the fitted cell's capsule
-    stiffens the wall beyond :data:`K_II_VALID` (the cell model is not validated there: it
-    would report a thick, stiff capsule's own rise as the envelope's, confidently wrong);
-    ``gel["wall"]`` records ``K_II``, ``K_III`` and the gel's small-strain modulus."""
-    try:
-        w = model.wall(best)
-    except AfmcellError:
-        return params
-    gel["wall"] = {"K_II": w["K_II"], "K_III": w["K_III"], "K_II_valid_max": K_II_VALID,
-                   "E_c": w.get("E_c"), "E_c_unit": "Pa"}
-    if not w["K_II"] > K_II_VALID:
-        return params
-    e_c = f" (gel modulus {w['E_c'] / 1e6:.3g} MPa)" if w.get("E_c") else ""
-    why = (f"the fitted capsule{e_c}, bonded on the envelope, stiffens the wall "
-           f"{w['K_II']:.3g}x; the cell model is validated against the full FE only up to "
-           f"{K_II_VALID:g}x (beyond, 10-50 % off: docs/highn_coupling.md), so the fit does "
-           "not determine t_c, N, p or E_e of a capsule this dense and thick")
-    warnings.append(why)
-    return {n: (p if p.status == "fixed" else _nd(n, why)) for n, p in params.items()}
+def _wall_validity(params, model, best, gel, warnings, correlations=None):
+    """:func:`afmcell.fitting._validity.wall_validity` with this module's verdicts."""
+    return _validity.wall_validity(params, model, best, gel, warnings, correlations, nd=_nd)
+
+
+def _strain_validity(params, model, best, gel, warnings):
+    """:func:`afmcell.fitting._validity.strain_validity` with this module's verdicts."""
+    return _validity.strain_validity(params, model, best, gel, warnings, nd=_nd)
 
 
 def _with_stiffness(params, res):

@@ -56,8 +56,13 @@ BOX_HIGH_N = {**BOX, "N": (1e24, 1e25, "log")}
 #: ``-n 5 --seed 4``; fe_box_runs_n26.npz, ``-n 3 --seed 3``; docs/highn_coupling.md)
 BOX_DENSE = {**BOX, "N": (1e25, 1e27, "log")}
 BOX_DENSE_N26 = {**BOX, "N": (3e25, 3e26, "log")}
+#: :data:`BOX` with soft envelopes, ``E_e`` 5-50 MPa, and ``N`` 1e23-1e26: where the turgor
+#: strain exceeds the recovery box's 0.10 (tests/data/fe_box_runs_soft.npz, ``-n 10 --seed
+#: 11``; the composition's validated strain, fitting/_validity.S_VALID)
+BOX_SOFT = {**BOX, "E_e": (5e6, 5e7, "log"), "N": (1e23, 1e26, "log")}
 #: the named boxes of ``afmcell generate --forward fe --box NAME``
-BOXES = {"recovery": BOX, "high-n": BOX_HIGH_N, "dense": BOX_DENSE, "dense-n26": BOX_DENSE_N26}
+BOXES = {"recovery": BOX, "high-n": BOX_HIGH_N, "dense": BOX_DENSE, "dense-n26": BOX_DENSE_N26,
+         "soft": BOX_SOFT}
 
 
 def _box(box) -> dict:

@@ -463,3 +463,26 @@ def test_composition_is_validated_to_the_turgor_strain_s_valid():
     s_box = [c["p"] * c["R"] / (c["E_e"] * 26e-9)
              for c, r in load_runs(BOX_RUNS).values() if not isinstance(r, str)]
     assert max(s_box) < 0.105
+
+
+def test_joint_double_layer_of_a_dense_capsule_carries_the_residual_baseline(tmp_path):
+    """A dense Milli-Q capsule (n26:milliq_000 of the stored runs: N 5.2e25, t_c 107 nm, K_II
+    1.18, inside the validated wall) whose double-layer tail merges with Stage II, so sigma_c
+    comes from the joint fit. The preprocessing's baseline window ends inside the 100 nm tail
+    and leaves 3-10 pN of offset and tilt under it; without them as free terms the joint
+    amplitude came out 15 % low (195 +- 4 pN against 229, sigma_c z 7.6; all 12 such curves
+    with N >= 5e25 at z 2.9-8.1, session 11). With them: sigma_c, t_c and N within 3 standard
+    errors, sigma_c within 3 %, and the residual baseline recorded."""
+    res, truth = _stored_fe_fits(tmp_path, BOX_RUNS.with_name("fe_box_runs_n26.npz"), "milliq",
+                                 ["milliq_000"], n=3, seed=3, box="dense-n26")["milliq_000"]
+    assert res.quality["contact_method"] == "double-layer-joint"
+    j = res.models["gel"]["double_layer_joint"]
+    assert set(j["baseline"]) >= {"at_contact", "tilt", "at_contact_stderr", "tilt_stderr"}
+    sc = res.parameters["sigma_c"]
+    true_sc = truth["parameters"]["sigma_c"]["value"]
+    assert sc.status == "fitted" and abs(sc.value - true_sc) < 3 * sc.stderr
+    assert abs(sc.value / true_sc - 1) < 0.03
+    cm = truth["contact_model"]
+    for n in ("t_c", "N"):
+        p = res.parameters[n]
+        assert p.status == "fitted" and abs(p.value - cm[n]) < 3 * p.stderr, (n, p)

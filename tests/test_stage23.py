@@ -559,3 +559,34 @@ def test_double_layer_level_error_is_carried_by_n():
     shift = dn_ds * rep["posterior_sigma"]
     assert abs(shift) > 0.5 * n0.stderr                # the level matters here
     assert nm.stderr == pytest.approx(math.hypot(n0.stderr, shift), rel=0.1)
+
+
+def test_free_double_layer_baseline_recovers_the_amplitude_under_a_residual_baseline():
+    """``double_layer_free["baseline"] = (offset, tilt)`` ranges: a residual offset and tilt
+    (-8 pN at the contact, +15 pN per um of separation, the preprocessing's baseline having
+    taken part of a 100 nm tail) fitted beside the amplitude. Without them the 150 pN
+    amplitude comes out more than 3 errors off; with them within 3, the residual recorded;
+    a range that is not positive is a ParameterError."""
+    from afmcell.errors import ParameterError
+    d, f = _tail_data(24, shift=100e-9, A=150e-12)
+    h = -(d - 100e-9)                       # separation from the true contact
+    f = f + (-8e-12 + 15e-12 / 1e-6 * h)
+    fix = {"E_e": TRUE["E_e"], "p": TRUE["p"]}
+    kw = dict(noise=NOISE, starts=4, seed=0, fix=fix, compare=False,
+              contact={"lo": -300e-9, "hi": 400e-9})
+    spec = {"decay": 100e-9, "max": 400e-12}
+    j0 = stage23.fit_stage23(d, f, toy_contact, double_layer_free=spec,
+                             **kw).models["gel"]["double_layer_joint"]
+    assert abs(j0["force_at_contact"] - 150e-12) > 3 * j0["stderr"]
+    r = stage23.fit_stage23(d, f, toy_contact, double_layer_free={
+        **spec, "baseline": (100e-12, 100e-12 / 1e-6)}, **kw)
+    j = r.models["gel"]["double_layer_joint"]
+    assert abs(j["force_at_contact"] - 150e-12) < 3 * j["stderr"]
+    b = j["baseline"]
+    assert abs(b["at_contact"] + 8e-12) < 3 * b["at_contact_stderr"]
+    assert abs(b["tilt"] - 15e-6) < 3 * b["tilt_stderr"]
+    assert "B0_dl" not in r.parameters and "B0_dl" not in r.models["gel"]["identifiability"]
+    for bad in ((0.0, 1.0), (1e-12,), (1e-12, -1.0)):
+        with pytest.raises(ParameterError):
+            stage23.fit_stage23(d, f, toy_contact, double_layer_free={**spec, "baseline": bad},
+                                **kw)

@@ -58,6 +58,8 @@ MODEL = f"Stage II/III fit (envelope: FE table; {CAPSULE_LABEL})"
 DL_JOINT_MIN_DECAY = 5e-9
 DL_JOINT_MIN_STEPS = 5.0
 DL_JOINT_MIN_SNR = 3.0
+#: and its residual baseline's range: offset +- this many noise rms, tilt +- as many per um
+DL_BASELINE_RANGE = 10.0
 #: the double layer under the contact of a curve without a Stage I fit whose Debye length is
 #: too short for the joint fit (100 mM CaCl2: 0.55 nm): Eq. 20's force at contact goes on under
 #: the contact (the paper's superposition), below the resolvable level (Stage I absent: under
@@ -194,7 +196,11 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
     upto = d <= -float(s3.start) if not no3 and s3.start is not None else np.ones_like(d, bool)
     a_max = 1.2 * max(float(np.max(f[upto])), 3.0 * noise)
     if joint_double_layer(fit1, prior, debye_length, sampling_step):
-        dl_free = {"decay": float(debye_length), "max": a_max}
+        # with the residual baseline the preprocessing left under the tail (its window ends
+        # where the force leaves the noise, inside a long tail: a few pN of offset and tilt,
+        # which a fit without it reads as a smaller double layer; session 11)
+        dl_free = {"decay": float(debye_length), "max": a_max,
+                   "baseline": (DL_BASELINE_RANGE * noise, DL_BASELINE_RANGE * noise / 1e-6)}
         # the onset of force may then be the double layer's: the contact may lie as far
         # after it as the tail of the largest double layer stands above the noise
         prior = dict(prior, lo=min(prior["lo"], -float(debye_length)
@@ -304,10 +310,11 @@ def joint_dl_resolved(gel: dict) -> bool:
     """Whether the Stage II/III fit's free double layer stands ``DL_JOINT_MIN_SNR`` standard
     errors above zero and at contact ``DL_JOINT_MIN_SNR`` noise rms above zero (as Stage I
     counts as present), off the bound of its range, with the model describing the curve
-    (``chi2_red <= REDCHI_OK``: a free amplitude must not absorb a misfit of the cell model):
-    then its end marks the contact."""
+    (``chi2_red <= REDCHI_OK``: a free amplitude must not absorb a misfit of the cell model)
+    and the fitted cell inside the validated model (:func:`_validity.outside`): then its end
+    marks the contact."""
     j = gel.get("double_layer_joint")
-    if not j:
+    if not j or _validity.outside(gel):
         return False
     a, se = j["force_at_contact"], j["stderr"]
     return bool(se > 0 and math.isfinite(se) and a >= DL_JOINT_MIN_SNR * max(se, j["noise"])
@@ -342,6 +349,9 @@ def joint_sigma_c(gel: dict, *, model: str, R_t, half_angle, sigma_t, eps_r,
         if gel.get("redchi", math.inf) > REDCHI_OK:
             why = (f"the cell model misses the curve (chi2_red = {gel.get('redchi'):.3g} > "
                    f"{REDCHI_OK:g}), so a free amplitude may absorb the misfit")
+        elif _validity.outside(gel):
+            why = (f"{_validity.outside(gel)}: outside the cell model's validated range, so "
+                   "its amplitude is not read")
     if ok:
         return ParamResult("sigma_c", s, "C/m^2", "fitted", ds, model=label)
     reason = (f"{absent_reason or 'no Stage I'}; the Stage II/III fit with the double layer free "

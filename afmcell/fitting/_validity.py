@@ -88,3 +88,18 @@ def _wall_stderr(model, best, k2, gel, correlations) -> float:
                                                             correlations.get(f"{b}|{a}", 0.0)))
             var += g[i] * g[j] * s[i] * s[j] * rho
     return math.sqrt(max(var, 0.0))
+
+
+def outside(gel: dict) -> str | None:
+    """Why the Stage II/III fit's cell (its ``models.gel`` entry) lies outside the validated
+    model, from what :func:`wall_validity` and :func:`strain_validity` recorded; ``None``
+    inside it."""
+    w, s = gel.get("wall") or {}, gel.get("turgor_strain") or {}
+    k2, se = w.get("K_II"), w.get("K_II_stderr") or 0.0
+    if k2 is not None and k2 + 2.0 * se > K_II_VALID:
+        return (f"the fitted capsule stiffens the wall {k2:.3g} +- {se:.2g}x, not within the "
+                f"validated {K_II_VALID:g}x")
+    if s.get("value") is not None and s["value"] > S_VALID:
+        return (f"the fitted turgor strain {s['value']:.3g} exceeds the validated "
+                f"{S_VALID:g}")
+    return None

@@ -227,8 +227,10 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
             coords["dx"] = _Coord("dx", lo, hi, "lin")
     lam_free, a_prior = None, None
     if double_layer_free:
-        lam_free, a_max, a_prior = _dl_free.parse(double_layer_free)
+        lam_free, a_max, a_prior, base = _dl_free.parse(double_layer_free)
         coords["A_dl"] = _Coord("A_dl", 0.0, a_max, "lin")
+        for n, b in zip(_dl_free.BASELINE, base or ()):
+            coords[n] = _Coord(n, -b, b, "lin")
     model, dl_free = _dl_free.with_free_double_layer(model, lam_free)
 
     def total(params, depth):                  # the cell model plus the free double layer
@@ -276,7 +278,9 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         params = lmfit.Parameters()
         q = {}
         for n in free:
-            if i == 0 and n in ("dx", "A_dl"):         # the contact as estimated, and no
+            if n in _dl_free.BASELINE:                 # the residual baseline: none to start
+                q[n] = coords[n].q(initial.get(n, 0.0) if initial else 0.0)
+            elif i == 0 and n in ("dx", "A_dl"):       # the contact as estimated, and no
                 q[n] = coords[n].q(initial.get(n, 0.0) if initial else 0.0)   # double layer
             elif i == 0 and n == "t_c" and onset is not None and not (initial and n in initial):
                 q[n] = coords[n].q(float(np.clip(onset, coords[n].lo, coords[n].hi)))
@@ -333,7 +337,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     logs = [n for n in free if coords[n].scale == "log"]
     # profile likelihoods (in q, reported physically)
     profiles, prof_out = {}, {}
-    nuisance = ("dx", "A_dl")
+    nuisance = ("dx", "A_dl", *_dl_free.BASELINE)
     to_profile = ([n for n in free if n not in nuisance] if profile is True
                   else [n for n in (profile or ()) if n in free and n not in nuisance])
     if to_profile:
@@ -459,8 +463,8 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                               "unit": "m", "prior": dict(contact),
                               "note": "depth origin shift fitted with the cell (depth + dx)"}
                              if "dx" in free else None),
-           "double_layer_joint": (_joint_dl_entry(best, se_t[free.index("A_dl")], lam_free,
-                                                  coords["A_dl"], noise)
+           "double_layer_joint": (_dl_free.entry(best, se_t[free.index("A_dl")], lam_free,
+                                                 coords["A_dl"], noise, free, se_t)
                                   if "A_dl" in free else None),
            "notes": "stderr and correlations in the fitted coordinates (log10 for "
                     + ", ".join(logs) + "); AIC/BIC in the known-noise form"}
@@ -489,16 +493,6 @@ def _shifted(model):
         dx = float(p.pop("dx", 0.0))
         return model(p, np.asarray(depth, dtype=float) + dx)
     return shifted
-
-
-def _joint_dl_entry(best, se, decay, coord, noise) -> dict:
-    """The free double layer's amplitude (the force at the fitted contact) with its error."""
-    a = float(best["A_dl"])
-    return {"force_at_contact": a, "stderr": float(se), "unit": "N", "decay_length": decay,
-            "box": [coord.lo, coord.hi], "at_bound": at_bound(a, coord.lo, coord.hi, "lin"),
-            "noise": noise, "snr": a / noise,
-            "equation": "A exp(-h/lambda_D), h = separation before the fitted contact; A after "
-                        "it (superposition)"}
 
 
 def _stage2_snr(model, best, d, noise):
@@ -531,7 +525,8 @@ def refine_stage23(depth, force, first: Stage23Result, forward: Callable, *, noi
     ``surrogate`` (the fit's model), the difference of the two models at the surrogate's
     optimum (the first full evaluation): the surrogate's own error on this curve.
     """
-    init = {n: v for n, v in first.best.items() if n in NAMES or n in ("dx", "A_dl")}
+    init = {n: v for n, v in first.best.items()
+            if n in NAMES or n in ("dx", "A_dl", *_dl_free.BASELINE)}
     box = {**DEFAULT_BOX, **(kw.get("box") or {})}
     box.update({n: (lo, hi, box[n][2]) for n, (lo, hi) in (kw.get("priors") or {}).items()})
     fix = dict(kw.get("fix") or {})

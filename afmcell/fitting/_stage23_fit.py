@@ -232,17 +232,15 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
         if dl_free and dl_free.get("role") == DL_UNDER_CONTACT:
             # the search without the nuisance, then the nuisance freed from its optimum: a
             # continuation, so that a term the data barely tell does not reroute the search
-            first = fit_stage23(d, f, model, starts=st.stage23_starts, profile=False,
-                                compare=False, **kw23)
-            if first.parameters["t_c"].status == "fitted":
-                start = {**first.best, "A_dl": dl_free["prior"][0]}
+            res = fit_stage23(d, f, model, starts=st.stage23_starts,
+                              profile=bool(st.stage23_profile), **kw23)
+            if res.parameters["t_c"].status == "fitted":
+                start = {**res.best, "A_dl": dl_free["prior"][0]}
                 res = fit_stage23(d, f, model, starts=1, initial=start, double_layer_free=dl_free,
                                   profile=bool(st.stage23_profile), **kw23)
             else:    # t_c not told by Stage II: neither is a pN under the contact; not fitted
-                res = fit_stage23(d, f, model, starts=1, initial=first.best,
-                                  profile=bool(st.stage23_profile), **kw23)
                 res.models["gel"][DL_UNDER_CONTACT] = {"fitted": False, "reason": (
-                    "t_c is not determined by Stage II (" + str(first.parameters["t_c"].reason)
+                    "t_c is not determined by Stage II (" + str(res.parameters["t_c"].reason)
                     + "): the double layer's pN under the contact is not fitted either")}
         else:
             res = fit_stage23(d, f, model, starts=st.stage23_starts, double_layer_free=dl_free,

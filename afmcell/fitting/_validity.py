@@ -63,10 +63,13 @@ def strain_validity(params, model, best, gel, warnings, *, nd):
                             "definition": "p R / (E_e t_e) at the fit's optimum"}
     if not s > S_VALID:
         return params
+    fixed = [n for n in ("p", "E_e") if params.get(n) is not None and params[n].status == "fixed"]
     why = (f"the fitted turgor strain p R/(E_e t_e) = {s:.3g} exceeds the {S_VALID:g} to which "
            "the cell model is validated against the full FE (at 0.16-0.22 three of four FE "
            "runs are 9-14 % off in Stage III: docs/inversion.md), so the fit does not "
-           "determine t_c, N, p or E_e; a known E_e or p (--fix) lowers it")
+           "determine t_c, N, p or E_e" + (f" ({' and '.join(fixed)} fixed: the strain follows "
+                                           "from the value given)" if fixed else
+                                           "; a known E_e or p (--fix) may place it lower"))
     warnings.append(why)
     return {n: (p if p.status == "fixed" else nd(n, why)) for n, p in params.items()}
 

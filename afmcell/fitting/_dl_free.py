@@ -60,13 +60,13 @@ def with_free_double_layer(model, decay):
     return cell, term
 
 
-def entry(best, se, decay, coord, noise, free=(), se_t=()) -> dict:
-    """The free double layer's amplitude (the force at the fitted contact) with its error,
-    and the free residual baseline's level at the contact and tilt where it was fitted."""
-    from .stage23 import at_bound
+def entry(best, se, decay, coord, noise, free=(), se_t=(), *, at_bound: bool) -> dict:
+    """The free double layer's amplitude (the force at the fitted contact) with its error
+    (``at_bound``: at an end of its box), and the free residual baseline's level at the
+    contact and tilt where it was fitted."""
     a = float(best["A_dl"])
     out = {"force_at_contact": a, "stderr": float(se), "unit": "N", "decay_length": decay,
-           "box": [coord.lo, coord.hi], "at_bound": at_bound(a, coord.lo, coord.hi, "lin"),
+           "box": [coord.lo, coord.hi], "at_bound": bool(at_bound),
            "noise": noise, "snr": a / noise,
            "equation": "A exp(-h/lambda_D), h = separation before the fitted contact; A after "
                        "it (superposition)"}

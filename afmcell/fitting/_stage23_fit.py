@@ -121,6 +121,15 @@ def joint_double_layer(fit1, prior, decay, step) -> bool:
     return decay >= max(DL_JOINT_MIN_DECAY, DL_JOINT_MIN_STEPS * (step or 0.0))
 
 
+def reference_force_at_contact(settings, debye_length, R_t, half_angle) -> float:
+    """The double layer's force at contact [N] with Table 1's ``sigma_c`` (the settings'
+    model, tip charge and permittivity): what an unresolved Stage I is compared with, and the
+    prior of :data:`DL_UNDER_CONTACT`."""
+    return float(dl_physics.force(settings.model, 0.0, PARAMS["sigma_c"].default, debye_length,
+                                  sigma_t=settings.sigma_t, R_t=R_t, eps_r=settings.eps_r,
+                                  half_angle=half_angle))
+
+
 def under_contact_double_layer(fit1, prior, decay) -> bool:
     """Whether the Stage II/III fit carries the double layer's force at contact as a nuisance
     (:data:`DL_UNDER_CONTACT`): Stage I was not fitted, the contact is not measured and the
@@ -206,12 +215,11 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
         prior = dict(prior, lo=min(prior["lo"], -float(debye_length)
                                    * math.log(max(dl_free["max"] / noise, math.e))))
     elif under_contact_double_layer(fit1, prior, debye_length):
-        a0 = float(dl_physics.force(st.model, 0.0, PARAMS["sigma_c"].default,
-                                    float(debye_length), sigma_t=st.sigma_t, R_t=R_t,
-                                    eps_r=st.eps_r, half_angle=half_angle))
+        a0 = reference_force_at_contact(st, float(debye_length), R_t, half_angle)
         if 0 < a0 < a_max:
-            dl_free = {"decay": float(debye_length), "max": a_max, "role": DL_UNDER_CONTACT,
+            dl_free = {"decay": float(debye_length), "max": a_max,
                        "prior": (a0, DL_UNDER_CONTACT_REL * a0)}
+    nuisance_dl = bool(dl_free and "prior" in dl_free)     # the double layer under the contact
 
     def hertz(dd, E):
         return 4.0 / 3.0 * E / (1 - nu_c ** 2) * math.sqrt(R_t) * np.asarray(dd) ** 1.5
@@ -229,7 +237,7 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
                 onset=(-float(s3.start) + FILM_GUESS) if not no3 and s3.start is not None
                 and s3.start < 0 else None)
     try:
-        if dl_free and dl_free.get("role") == DL_UNDER_CONTACT:
+        if nuisance_dl:
             # the search without the nuisance, then the nuisance freed from its optimum: a
             # continuation, so that a term the data barely tell does not reroute the search
             res = fit_stage23(d, f, model, starts=st.stage23_starts,
@@ -257,7 +265,7 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
         warnings.append("--refine fe not run: t_c is not determined by the surrogate fit, so "
                         "there is no optimum to polish (fix t_c to refine the others)")
     gel = res.models["gel"]
-    if dl_free and dl_free.get("role") == DL_UNDER_CONTACT and gel.get("double_layer_joint"):
+    if nuisance_dl and gel.get("double_layer_joint"):
         # a nuisance, not Stage I: sigma_c and the contact are not read from it
         gel[DL_UNDER_CONTACT] = dict(gel.pop("double_layer_joint"), fitted=True, note=(
             "the double layer's force at contact (Eq. 20 at h = 0, the paper's superposition) "
@@ -347,9 +355,9 @@ def joint_sigma_c(gel: dict, *, model: str, R_t, half_angle, sigma_t, eps_r,
         if gel.get("redchi", math.inf) > REDCHI_OK:
             why = (f"the cell model misses the curve (chi2_red = {gel.get('redchi'):.3g} > "
                    f"{REDCHI_OK:g}), so a free amplitude may absorb the misfit")
-        elif _validity.outside(gel):
-            why = (f"{_validity.outside(gel)}: outside the cell model's validated range, so "
-                   "its amplitude is not read")
+        elif (beyond := _validity.outside(gel)):
+            why = (f"{beyond}: outside the cell model's validated range, so its amplitude is "
+                   "not read")
     if ok:
         return ParamResult("sigma_c", s, "C/m^2", "fitted", ds, model=label)
     reason = (f"{absent_reason or 'no Stage I'}; the Stage II/III fit with the double layer free "

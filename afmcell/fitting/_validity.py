@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 from ..errors import AfmcellError
+from .cell_model import turgor_strain
 
 #: the composed cell model is validated against full capsule-on-envelope FE runs up to this
 #: stiffening of the wall by the bonded capsule, K_II (docs/highn_coupling.md, 15 runs at N
@@ -34,7 +35,7 @@ def wall_validity(params, model, best, gel, warnings, correlations=None, *, nd):
         return params
     gel["wall"] = {"K_II": k2, "K_II_stderr": se, "K_III": w["K_III"],
                    "K_II_valid_max": K_II_VALID, "E_c": w.get("E_c"), "E_c_unit": "Pa"}
-    if not k2 + 2.0 * se > K_II_VALID:
+    if not _beyond_wall(k2, se):
         return params
     e_c = f" (gel modulus {w['E_c'] / 1e6:.3g} MPa)" if w.get("E_c") else ""
     head = f"the fitted capsule{e_c}, bonded on the envelope, stiffens the wall "
@@ -46,8 +47,7 @@ def wall_validity(params, model, best, gel, warnings, correlations=None, *, nd):
     else:
         why = (f"{head}{k2:.3g} +- {se:.2g}x, within two standard errors of the {K_II_VALID:g}x "
                f"to which the cell model is validated against the full FE{tail}")
-    warnings.append(why)
-    return {n: (p if p.status == "fixed" else nd(n, why)) for n, p in params.items()}
+    return _not_determined(params, why, nd, warnings)
 
 
 def strain_validity(params, model, best, gel, warnings, *, nd):
@@ -55,13 +55,12 @@ def strain_validity(params, model, best, gel, warnings, *, nd):
     ``s = p R/(E_e t_e)`` exceeds :data:`S_VALID` (the composed cell model is not validated
     against the full FE there); ``gel["turgor_strain"]`` records it."""
     try:
-        s = (float(best["p"]) * float(best["R"])
-             / (float(best["E_e"]) * float(model.base["t_e"])))
-    except (KeyError, TypeError, ValueError, ZeroDivisionError):
+        s = turgor_strain({**model.base, **best})
+    except (TypeError, ValueError, ZeroDivisionError):
         return params
     gel["turgor_strain"] = {"value": s, "valid_max": S_VALID,
                             "definition": "p R / (E_e t_e) at the fit's optimum"}
-    if not s > S_VALID:
+    if not _beyond_strain(s):
         return params
     fixed = [n for n in ("p", "E_e") if params.get(n) is not None and params[n].status == "fixed"]
     why = (f"the fitted turgor strain p R/(E_e t_e) = {s:.3g} exceeds the {S_VALID:g} to which "
@@ -70,6 +69,21 @@ def strain_validity(params, model, best, gel, warnings, *, nd):
            "determine t_c, N, p or E_e" + (f" ({' and '.join(fixed)} fixed: the strain follows "
                                            "from the value given)" if fixed else
                                            "; a known E_e or p (--fix) may place it lower"))
+    return _not_determined(params, why, nd, warnings)
+
+
+def _beyond_wall(k2: float, se: float) -> bool:
+    """The wall rule: ``K_II`` beyond :data:`K_II_VALID` within two standard errors."""
+    return k2 + 2.0 * se > K_II_VALID
+
+
+def _beyond_strain(s: float) -> bool:
+    """The strain rule: the turgor strain beyond :data:`S_VALID`."""
+    return s > S_VALID
+
+
+def _not_determined(params, why, nd, warnings):
+    """Every parameter but a fixed one not determinable, for ``why`` (also a warning)."""
     warnings.append(why)
     return {n: (p if p.status == "fixed" else nd(n, why)) for n, p in params.items()}
 
@@ -99,10 +113,10 @@ def outside(gel: dict) -> str | None:
     inside it."""
     w, s = gel.get("wall") or {}, gel.get("turgor_strain") or {}
     k2, se = w.get("K_II"), w.get("K_II_stderr") or 0.0
-    if k2 is not None and k2 + 2.0 * se > K_II_VALID:
+    if k2 is not None and _beyond_wall(k2, se):
         return (f"the fitted capsule stiffens the wall {k2:.3g} +- {se:.2g}x, not within the "
                 f"validated {K_II_VALID:g}x")
-    if s.get("value") is not None and s["value"] > S_VALID:
+    if s.get("value") is not None and _beyond_strain(s["value"]):
         return (f"the fitted turgor strain {s['value']:.3g} exceeds the validated "
                 f"{S_VALID:g}")
     return None

@@ -109,6 +109,14 @@ def load_capsule_table(method: str = "cubic"):
     return _load(capsule_table_path, CAPSULE_FORWARD, CAPSULE_T1_SETTINGS, method)
 
 
+def turgor_strain(p: Mapping) -> float:
+    """The envelope's turgor strain ``s = p R / (E_e t_e)`` of a parameter set (0 without
+    ``p``): the envelope table's coordinate, the capsule thinning's, and the validated range's
+    (fitting/_validity.S_VALID)."""
+    return (float(p.get("p", 0.0)) * float(p.get("R", 0.0))
+            / (float(p.get("E_e", 1.0)) * float(p.get("t_e", 1.0))))
+
+
 class CellModel:
     """``model(params, depth) -> force`` [N]: the FE capsule table in series with the FE
     envelope table.
@@ -174,8 +182,7 @@ class CellModel:
             F, all_kept = F * self._v_unit ** tilt, False
         # turgor stretches the envelope and thins the capsule bonded on it: the full FE's
         # II -> III onset comes earlier by THIN_S t_c s + THIN_0 (s = p R/(E_e t_e))
-        s_t = (float(p.get("p", 0.0)) * float(p.get("R", 0.0))
-               / (float(p.get("E_e", 1.0)) * float(p.get("t_e", 1.0))))
+        s_t = turgor_strain(p)
         ds_eff = ds - THIN_S * t_c * s_t - THIN_0
         if not ds_eff > 0.5 * ds:
             raise ParameterError(f"turgor strain p R/(E_e t_e) = {s_t:.3g}: the capsule "

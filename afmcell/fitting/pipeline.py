@@ -186,8 +186,7 @@ def fit_curve(curve: Curve, settings: FitSettings | None = None) -> FitResult:
     absent = None
     if not s1.present:
         ref = PARAMS["sigma_c"].default
-        f_ref = float(dl.force(st.model, 0.0, ref, lam, sigma_t=st.sigma_t, R_t=R_t,
-                               eps_r=st.eps_r, half_angle=alpha))
+        f_ref = _stage23_fit.reference_force_at_contact(st, lam, R_t, alpha)
         absent = (f"{s1.reason or 'no Stage I'}; with lambda_D = {lam * 1e9:.3g} nm "
                   f"({lam_src}) the {st.model} force at contact for sigma_c = {ref:g} C/m^2 "
                   f"would be {abs(f_ref) * 1e12:.3g} pN against a noise of {noise * 1e12:.3g} pN")

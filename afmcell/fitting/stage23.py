@@ -99,6 +99,9 @@ class _Coord:
     def span(self):                    # d t / d q
         return self.t(self.hi) - self.t(self.lo)
 
+    def at_bound(self, v) -> bool:
+        return at_bound(v, self.lo, self.hi, self.scale)
+
 
 @dataclass
 class Stage23Result:
@@ -148,6 +151,9 @@ def _coords(box, fix, priors):
 
 #: the arguments of :func:`fit_stage23` a restart from a better point does not repeat
 _NOT_REPEATED = ("depth", "force", "model", "noise", "initial", "starts", "_restart")
+#: the fit's coordinates that are not cell parameters: the contact shift, the free double
+#: layer's amplitude and its residual baseline (not profiled, not given verdicts)
+NUISANCE = ("dx", "A_dl", *_dl_free.BASELINE)
 
 
 def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | None = None,
@@ -253,8 +259,10 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     def resid_q(qvals, extra: Mapping | None = None) -> np.ndarray:
         try:
             with np.errstate(all="ignore"):
-                extra = dict(extra or {})
-                lvl = double_layer_level * (extra.pop("double_layer_scale", 1.0) - 1.0)
+                lvl = 0.0
+                if extra and "double_layer_scale" in extra:   # a nuisance of the dl term
+                    lvl = double_layer_level * (float(extra["double_layer_scale"]) - 1.0)
+                    extra = {k: v for k, v in extra.items() if k != "double_layer_scale"}
                 prm = physical(qvals) if not extra else {**physical(qvals), **extra}
                 m = np.asarray(total(prm, d), dtype=float) + dl + lvl
         except (ParameterError, ConvergenceError):      # outside the table, a failed run
@@ -278,10 +286,10 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         params = lmfit.Parameters()
         q = {}
         for n in free:
-            if n in _dl_free.BASELINE:                 # the residual baseline: none to start
+            if n in _dl_free.BASELINE or (i == 0 and n in ("dx", "A_dl")):
+                # the contact as estimated, no double layer, no residual baseline (the last
+                # in every start)
                 q[n] = coords[n].q(initial.get(n, 0.0) if initial else 0.0)
-            elif i == 0 and n in ("dx", "A_dl"):       # the contact as estimated, and no
-                q[n] = coords[n].q(initial.get(n, 0.0) if initial else 0.0)   # double layer
             elif i == 0 and n == "t_c" and onset is not None and not (initial and n in initial):
                 q[n] = coords[n].q(float(np.clip(onset, coords[n].lo, coords[n].hi)))
             elif i == 0:
@@ -337,7 +345,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     logs = [n for n in free if coords[n].scale == "log"]
     # profile likelihoods (in q, reported physically)
     profiles, prof_out = {}, {}
-    nuisance = ("dx", "A_dl", *_dl_free.BASELINE)
+    nuisance = NUISANCE
     to_profile = ([n for n in free if n not in nuisance] if profile is True
                   else [n for n in (profile or ()) if n in free and n not in nuisance])
     if to_profile:
@@ -464,7 +472,8 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                               "note": "depth origin shift fitted with the cell (depth + dx)"}
                              if "dx" in free else None),
            "double_layer_joint": (_dl_free.entry(best, se_t[free.index("A_dl")], lam_free,
-                                                 coords["A_dl"], noise, free, se_t)
+                                                 coords["A_dl"], noise, free, se_t,
+                                                 at_bound=coords["A_dl"].at_bound(best["A_dl"]))
                                   if "A_dl" in free else None),
            "notes": "stderr and correlations in the fitted coordinates (log10 for "
                     + ", ".join(logs) + "); AIC/BIC in the known-noise form"}
@@ -525,8 +534,7 @@ def refine_stage23(depth, force, first: Stage23Result, forward: Callable, *, noi
     ``surrogate`` (the fit's model), the difference of the two models at the surrogate's
     optimum (the first full evaluation): the surrogate's own error on this curve.
     """
-    init = {n: v for n, v in first.best.items()
-            if n in NAMES or n in ("dx", "A_dl", *_dl_free.BASELINE)}
+    init = {n: v for n, v in first.best.items() if n in NAMES or n in NUISANCE}
     box = {**DEFAULT_BOX, **(kw.get("box") or {})}
     box.update({n: (lo, hi, box[n][2]) for n, (lo, hi) in (kw.get("priors") or {}).items()})
     fix = dict(kw.get("fix") or {})

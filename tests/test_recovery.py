@@ -87,6 +87,86 @@ def test_cell_model_against_full_fe_runs_with_high_n():
     assert np.median([e["II"]["median"] for e in hi]) < 0.02
 
 
+def _stage3_against_fe(path, stage3):
+    """Per stored run: the cell model's Stage III slope against the full FE's (linear fits
+    from the FE's II -> III onset + 5 nm; relative, signed) and the run's worst Stage III
+    point (composition_errors, from the onset + 3 nm)."""
+    from afmcell.fitting.cell_model import CellModel, composition_errors, run_params
+    from afmcell.fitting.synth_fe import load_runs
+    from afmcell.params import medium
+    slopes, worst = [], []
+    for (cond, _), (cell, run) in sorted(load_runs(path).items()):
+        if isinstance(run, str):
+            continue
+        m = CellModel(c0=medium(cond).c0, R_t=20e-9, half_angle=math.radians(15),
+                      stage3=stage3)
+        D, F = np.asarray(run["depth"]), np.asarray(run["force"])
+        sel = D > D[np.nonzero(np.asarray(run["film_force"]) > 0)[0][0]] + 5e-9
+        fm = m(run_params(cell, run.get("spec", {})), D)
+        slopes.append(np.polyfit(D[sel], fm[sel], 1)[0] / np.polyfit(D[sel], F[sel], 1)[0] - 1)
+        worst.append(composition_errors(run, cell, medium(cond).c0, model=m)["III"]["worst"])
+    return np.array(slopes), np.array(worst)
+
+
+def test_stage3_correction_holds_on_the_held_out_high_n_runs():
+    """cell_model.STAGE3_STIFFENING / STAGE3_DELAY were measured on the 50 box-1 runs alone
+    (session 12). On the 26 high-N runs, held out: the Stage III slope's deficit against the
+    full FE, -1.40 % (median) without the correction, is within 0.8 % with it (measured
+    +0.46 %), and the median over runs of the worst Stage III point falls (7.1 -> 4.0 %)."""
+    s0, w0 = _stage3_against_fe(HIGH_N_RUNS, (0.0, 0.0))
+    s1, w1 = _stage3_against_fe(HIGH_N_RUNS, None)
+    assert len(s1) == 26
+    assert np.median(s0) < -0.012                       # the deficit is there without it
+    assert abs(np.median(s1)) < 0.008, np.median(s1)
+    assert np.median(w1) < 0.8 * np.median(w0), (np.median(w0), np.median(w1))
+
+
+def test_stage3_fade_and_the_plain_series():
+    """The correction fades out linearly as the plate model's K_III stiffens the wall, and
+    the plain series (coupling=False) does not carry it."""
+    from afmcell.fitting.cell_model import CellModel, STAGE3_FADE, stage3_fade
+    from afmcell.params import medium
+    assert stage3_fade(1.0) == 1.0 and stage3_fade(1.0 + STAGE3_FADE) == 0.0
+    assert stage3_fade(1.0 + 0.5 * STAGE3_FADE) == pytest.approx(0.5)
+    assert stage3_fade(3.0) == 0.0
+    cell = {"t_c": 200e-9, "N": 2e23, "p": 1e5, "E_e": 1e8, "R": 350e-9}
+    d = np.linspace(1e-9, 260e-9, 200)
+    kw = dict(c0=medium("cacl2").c0, R_t=20e-9, half_angle=math.radians(15))
+    on, off = CellModel(**kw)(cell, d), CellModel(stage3=(0.0, 0.0), **kw)(cell, d)
+    deep = d > 230e-9
+    # beyond the compaction: about 1.2 % stiffer increments, 0.38 nm later
+    assert 0.002 < np.median(on[deep] / off[deep] - 1) < 0.02
+    early = d < 150e-9
+    assert np.allclose(on[early], off[early], rtol=1e-12)     # Stage II untouched
+    plain = dict(kw, coupling=False)
+    assert np.allclose(CellModel(**plain)(cell, d),
+                       CellModel(stage3=(0.0, 0.0), **plain)(cell, d), rtol=1e-12)
+
+
+def test_bench_recovery_fix_truth_scores_p_with_E_e_known(tmp_path, capsys):
+    """`afmcell bench recovery --fix-truth E_e`: E_e is fixed at each curve's truth, so it is
+    reported fixed (never scored), and the run records what was fixed."""
+    from afmcell.cli import cli
+    from afmcell.cli._common import run_guarded
+    from afmcell.fitting import synth_fe
+    if not BOX_RUNS.exists():
+        pytest.skip("tests/data/fe_box_runs.npz is not present")
+    synth_fe.generate_fe(tmp_path / "c", n=2, seed=1, box=True, from_runs=BOX_RUNS,
+                         conditions=("cacl2",))
+    rc = run_guarded(cli, ["bench", "recovery", str(tmp_path / "c"), "--json",
+                           "--fix-truth", "E_e", "-o", str(tmp_path / "rows.json")])
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    res = json.loads((tmp_path / "rows.json").read_text())
+    assert res["fix_truth"] == ["E_e"]
+    for r in res["rows"]:
+        e = r["params"]["E_e"]
+        assert e["status"] == "fixed" and e["value"] == pytest.approx(r["truth"]["E_e"])
+    assert json.loads(out.out)["params"]["E_e"]["n_fitted"] == 0
+    rc = run_guarded(cli, ["bench", "recovery", str(tmp_path / "c"), "--fix-truth", "R"])
+    assert rc == 2
+
+
 @pytest.mark.slow
 def test_recovery_on_fe_made_curves_over_the_box(tmp_path):
     """Issue 6, acceptance 1: 50 cells drawn over the recovery box (synth_fe.BOX: t_c, N, p,

@@ -203,11 +203,13 @@ def test_p_with_E_e_fixed_carries_the_stage3_model_error(cacl2):
 
 @pytest.mark.slow
 def test_p_model_rel_error_is_the_measured_error_of_p_with_E_e_fixed():
-    """profile.P_MODEL_REL_ERROR: the rms relative error of p fitted with E_e fixed at the
-    truth over the 76 stored full FE runs of the two boxes (10.8 % over 68 fits with noise
-    seeds 5 and 6, docs/inversion_history.md session 9); here with seed 5 alone. A Stage III model
-    that moved it by a quarter fails here, and so does a p that is fitted on fewer than a
-    quarter of the runs. The intervals with it cover the truth at least as often as 68 %."""
+    """profile.P_MODEL_REL_ERROR against p fitted with E_e fixed at the truth on the 76 stored
+    full FE runs of the two boxes (10 pN white noise, seed 5). With the Stage III correction
+    (cell_model.STAGE3_STIFFENING, session 12) the rms error of the reported p is 3.6 % (26
+    fitted; 10.8 % before it, session 9), below the 8 % the model error states, which the
+    pipeline's curves need (docs/inversion.md: 5 % covers 61 / 58 % of them, 8 % 65 / 60 %).
+    Without the correction the rms is beyond 0.75 of it and this fails; so does a p that is
+    fitted on fewer than a quarter of the runs. The intervals cover at least 68 %."""
     from afmcell.fitting.profile import P_MODEL_REL_ERROR
     from afmcell.fitting.synth_fe import load_runs
     errs, covered = [], []
@@ -226,7 +228,7 @@ def test_p_model_rel_error_is_the_measured_error_of_p_with_E_e_fixed():
           f"coverage {np.mean(covered):.2f}")
     assert len(errs) >= 19, len(errs)
     rms = math.sqrt(np.mean(np.square(errs)))
-    assert abs(rms / P_MODEL_REL_ERROR - 1) < 0.25, rms
+    assert rms < 0.75 * P_MODEL_REL_ERROR, rms
     assert np.mean(covered) >= 0.68, np.mean(covered)
 
 

@@ -21,10 +21,14 @@ from ._common import echo_json
               help="do not give the fit the true cell radius (Table 1's 350 nm is used)")
 @click.option("-o", "--out", type=click.Path(dir_okay=False), default=None,
               help="write every row and the summary as JSON")
+@click.option("--fix-truth", "fix_truth", multiple=True,
+              type=click.Choice(["t_c", "N", "p", "E_e"]),
+              help="fix this parameter at its true value (repeatable), e.g. E_e to score p "
+                   "where it is identifiable")
 @click.option("--strict", is_flag=True,
               help="exit 1 when a median-error or coverage target is missed")
 @click.option("--json", "as_json", is_flag=True, help="print only JSON on stdout")
-def bench_recovery(folder, no_radius, out, strict, as_json):
+def bench_recovery(folder, no_radius, out, fix_truth, strict, as_json):
     """Fit every curve of FOLDER that has a .truth.json and score the recovered parameters
     against the truth: median |error| of t_c, N, p, E_e where fitted, 68 % coverage, counts of
     not-determinable verdicts."""
@@ -36,7 +40,8 @@ def bench_recovery(folder, no_radius, out, strict, as_json):
                                             else "") for n, v in p.items()]
         click.echo(f"recovery: {row['file']}: " + (row.get("error") or ", ".join(bits)),
                    err=True)
-    res = run_recovery(folder, use_radius=not no_radius, progress=progress)
+    res = run_recovery(folder, use_radius=not no_radius, progress=progress,
+                       fix_truth=fix_truth)
     if out:
         Path(out).write_text(json.dumps(res, indent=1, default=float) + "\n")
     if as_json:

@@ -33,7 +33,13 @@ point-load stiffness of the pressurised sphere
   whose capsule bends only outside ``a`` (``K_III``, the share of Reissner's bending energy
   outside ``a``): ``d_envelope(F) = w(F_c/K_II) + w(F/K_III) - w(F_c/K_III)``.
 
-No constant is fitted; ``coupling=False`` gives the plain series (``K_II = K_III = 1``).
+The coupling fits no constant; ``coupling=False`` gives the plain series (``K_II = K_III = 1``,
+no Stage III correction).
+
+**Stage III under the compacted capsule** (measured, :data:`STAGE3_STIFFENING`): the full FE's
+envelope responds 1.2 % stiffer to the increments beyond ``F_c``, and 0.38 nm later, than the
+bare envelope under the same force; the composition carries both (``stage3=(0, 0)`` leaves
+them out), faded out where ``K_III`` itself stiffens the wall (:func:`stage3_fade`).
 """
 
 from __future__ import annotations
@@ -76,6 +82,33 @@ CAPSULE_SCALE_ERROR = 0.011
 #: t_c where the contact is not resolved)
 CAPSULE_TILT_ERROR = 0.020
 CAPSULE_FORWARD = "fe-capsule-t1"
+#: the full FE's Stage III against the composition's, beyond the capsule's compaction
+#: (docs/inversion.md, "Stage III under the compacted capsule", session 12): over the 50
+#: stored box-1 runs (tests/data/fe_box_runs.npz, K_III <= 1.003) the full capsule-on-envelope
+#: FE is ``F_FE(d) = (1 + a) F(d - delta)`` of the composition, fitted per run by relative
+#: least squares from the II -> III onset + 3 nm: median ``a`` 1.19 % (sd 0.28 %), ``delta``
+#: 0.38 nm (sd 0.17 nm); the bare-envelope FE is matched by the composition to 0.03 % in
+#: slope (session 11), so this is the envelope under the compacted capsule. The wall's
+#: increments are read at ``K_III (1 + a)`` and the compacted capsule takes
+#: ``delta (1 - F_c/F)`` more depth. Held out, the 26 high-N runs: Stage III slope -1.40 ->
+#: +0.46 % (median), the run's worst Stage III point 7.1 -> 4.0 % (median over runs), ``p``
+#: fitted noise-free with ``E_e`` fixed +13.3 -> +6.9 % (median)
+STAGE3_STIFFENING, STAGE3_DELAY = 0.0119, 0.38e-9
+#: where the plate model stiffens the wall itself (``K_III > 1``: a dense capsule bends with
+#: the envelope outside the tip) it carries that stiffening: the per-run ``delta`` falls to
+#: ~0 at ``K_III`` 1.02-1.045 (6 high-N runs) and ``a``, ``delta`` scatter on both sides of 0
+#: beyond 1.06 (dense and soft runs); the correction fades out linearly over this much of
+#: ``K_III - 1`` (:func:`stage3_fade`)
+STAGE3_FADE = 0.1
+
+
+def stage3_fade(k3: float) -> float:
+    """The share of the Stage III correction (:data:`STAGE3_STIFFENING`,
+    :data:`STAGE3_DELAY`) kept at the wall's ``K_III``: 1 at ``K_III = 1``, falling linearly
+    to 0 at ``1 + STAGE3_FADE``."""
+    return min(max(1.0 - (float(k3) - 1.0) / STAGE3_FADE, 0.0), 1.0)
+
+
 #: the parameters the capsule table is read at (CapsuleFilmReduction.reduce)
 _CAPSULE_KEYS = ("N", "c0", "R_t", "t_c", "v_w", "T")
 
@@ -127,15 +160,21 @@ class CellModel:
     capsule table scales exactly with ``R_t/t_c``, the envelope table is for Table 1's tip
     (recorded in :meth:`describe`). ``coupling``: the envelope's share stiffened by the
     capsule bonded on it (``K_II``, ``K_III``, module docstring; measured against the stored
-    full FE runs in docs/highn_coupling.md), else the plain series.
+    full FE runs in docs/highn_coupling.md), else the plain series. ``stage3``: ``(a, delta)``
+    of the Stage III correction, default :data:`STAGE3_STIFFENING`, :data:`STAGE3_DELAY`
+    (``(0, 0)``: none).
     """
 
     def __init__(self, envelope=None, capsule=None, *, c0: float, R_t: float,
-                 half_angle: float, n: int = 400, coupling: bool = True):
+                 half_angle: float, n: int = 400, coupling: bool = True,
+                 stage3: tuple | None = None):
         self.envelope = envelope if envelope is not None else load_envelope_table()
         self.capsule = capsule if capsule is not None else load_capsule_table()
         self.c0, self.R_t, self.half_angle, self.n = float(c0), float(R_t), float(half_angle), n
         self.coupling = bool(coupling)
+        # (a, delta) of the Stage III correction (STAGE3_STIFFENING, STAGE3_DELAY)
+        self.stage3_stiffening, self.stage3_delay = (STAGE3_STIFFENING, STAGE3_DELAY) \
+            if stage3 is None else (float(stage3[0]), float(stage3[1]))
         self.base = dict(self.capsule.base_params)
         for k in ("E_e", "p", "t_c"):
             self.base.pop(k, None)
@@ -271,7 +310,9 @@ class CellModel:
         the deflection at which the envelope table is read."""
         dc, Fc, dmax = self.capsule_curve(p)
         w = self.wall(p, dmax)
-        k2, k3 = w["K_II"], w["K_III"]
+        fade = stage3_fade(w["K_III"]) if self.coupling else 0.0
+        k2, k3 = w["K_II"], w["K_III"] * (1.0 + fade * self.stage3_stiffening)
+        delay = fade * self.stage3_delay
         # the envelope on a grid to twice the depth: the compacted stage's increments start
         # from the envelope's deflection at F_c under K_III (beyond: the grid is widened)
         g = (2.0 * dtop if self.coupling else dtop) * self._g_unit
@@ -296,7 +337,9 @@ class CellModel:
         d_env = w2 + w3 - np.exp(_loglog_asc(lFm, l3, lgb))
         d_cap = np.exp(_loglog_asc(lF, lfc, ldc))
         beyond = lF > lF_c
-        d_cap = np.where(beyond, dmax, d_cap)       # compacted: no more depth
+        # compacted: no more depth but the STAGE3_DELAY by which the FE's Stage III is later
+        d_cap = np.where(beyond, dmax + delay * -np.expm1(np.minimum(
+            lF_c - lF, 0.0)), d_cap)
         return lF, d_env, d_cap, np.where(beyond, w3, w2)   # the last: where w is read
 
     def __call__(self, params: Mapping, depth) -> np.ndarray:
@@ -339,6 +382,9 @@ class CellModel:
                                 "share stiffened by the capsule bonded on it (K_II, K_III: "
                                 "two-layer plate, Vella's sphere)" if self.coupling else
                                 "series: d = d_capsule(F) + d_envelope(F)"),
+                "stage3": {"stiffening": self.stage3_stiffening, "delay": self.stage3_delay,
+                           "delay_unit": "m", "fade_K_III": STAGE3_FADE,
+                           "applied": self.coupling},
                 "c0": self.c0, "R_t": self.R_t, "half_angle": self.half_angle}
 
 

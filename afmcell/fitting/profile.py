@@ -39,13 +39,16 @@ VALLEY_RESTART_DROP = 0.1
 #: 330 FE-made curves E_e's errors have a floor of ~8 % at any stated error; 5 % brings both
 #: boxes' 68 % coverage into 60-76 % (docs/inversion_history.md, session 7)
 E_E_MODEL_REL_ERROR = 0.05
-#: the forward model's own error in ``p``, measured directly: the rms relative error of ``p``
-#: fitted with ``E_e`` fixed at the truth over the 76 stored full FE runs (tests/data
-#: fe_box_runs*.npz, 2 noise seeds; 68 fits where ``p`` was reported): 10.8 % (mean +9.5 %:
-#: the cell model's Stage III carries a bias into ``p``; docs/inversion_history.md, session 9).
+#: the forward model's own error in ``p``: fitted with ``E_e`` fixed at the truth, the rms
+#: relative error of the reported ``p`` over the 76 stored full FE runs (tests/data
+#: fe_box_runs*.npz, 10 pN, 2 noise seeds) was 10.8 % (mean +9.5 %, session 9); with the cell
+#: model's Stage III correction (cell_model.STAGE3_STIFFENING, session 12) 3.6-5.0 % (mean
+#: +2.5 %). On the 330 pipeline curves (noise 5-20 pN, tilt, double layer) with ``E_e`` fixed
+#: ``p`` is biased more (+7 to +10 %, median): 5 % covers 61 / 58 % of the two boxes, 11 %
+#: 87 / 80 %, 8 % 65 / 60 % (docs/inversion.md, session 12; chosen on those curves).
 #: ``p`` carries the larger of this and the ``E_e`` error carried to it
 #: (:func:`p_model_error`).
-P_MODEL_REL_ERROR = 0.11
+P_MODEL_REL_ERROR = 0.08
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import AfmcellError
+from ..errors import AfmcellError, InputError
 from .settings import FitSettings
 
 #: the issue's targets: median |relative error| of the fitted values
@@ -40,8 +40,11 @@ def _truth_values(truth: dict) -> dict:
     return out
 
 
-def fit_one(path: Path, *, use_radius: bool = True, settings: FitSettings | None = None) -> dict:
-    """One curve: truth, the fitted parameters, and their errors (a dict, JSON-ready)."""
+def fit_one(path: Path, *, use_radius: bool = True, settings: FitSettings | None = None,
+            fix_truth: tuple = ()) -> dict:
+    """One curve: truth, the fitted parameters, and their errors (a dict, JSON-ready).
+    ``fix_truth``: names fixed at their true values (``--fix`` as a user who knows them
+    would), e.g. ``("E_e",)`` to score ``p`` where it is identifiable."""
     from .pipeline import fit_file
     from .synth import load_truth
     path = Path(path)
@@ -49,6 +52,11 @@ def fit_one(path: Path, *, use_radius: bool = True, settings: FitSettings | None
     st = settings or FitSettings()
     if use_radius and "R" in tv:
         st = st.with_(cell_radius=tv["R"])
+    if fix_truth:
+        missing = [n for n in fix_truth if n not in tv]
+        if missing:
+            raise InputError(f"{path.name}: no true value of {', '.join(missing)} to fix")
+        st = st.with_(fix={**(st.fix or {}), **{n: tv[n] for n in fix_truth}})
     row = {"file": path.name, "truth": tv, "params": {}}
     t0 = time.perf_counter()
     try:
@@ -112,19 +120,21 @@ def summarise(rows: list) -> dict:
 
 
 def run_recovery(folder, *, use_radius: bool = True, settings: FitSettings | None = None,
-                 progress=None) -> dict:
-    """Fit every curve with a truth file under ``folder``; rows and their summary."""
+                 progress=None, fix_truth: tuple = ()) -> dict:
+    """Fit every curve with a truth file under ``folder``; rows and their summary
+    (``fix_truth``: :func:`fit_one`)."""
     paths = sorted(p for p in Path(folder).rglob("*.csv")
                    if (p.parent / (p.stem + ".truth.json")).exists())
     if not paths:
-        from ..errors import InputError
         raise InputError(f"{folder}: no curves with a .truth.json beside them")
     rows = []
     for p in paths:
-        rows.append(fit_one(p, use_radius=use_radius, settings=settings))
+        rows.append(fit_one(p, use_radius=use_radius, settings=settings,
+                            fix_truth=tuple(fix_truth)))
         if progress:
             progress(rows[-1])
-    return {"folder": str(folder), "use_radius": use_radius, "rows": rows,
+    return {"folder": str(folder), "use_radius": use_radius,
+            "fix_truth": list(fix_truth), "rows": rows,
             "summary": summarise(rows)}
 
 

@@ -453,6 +453,53 @@ def test_dense_capsules_above_1e25_recovered_or_flagged(tmp_path):
         assert p.status == "not_determinable" and "stiffens the wall" in p.reason, (n, p)
 
 
+def test_no_stage3_carries_the_held_p_and_E_e_into_t_c(tmp_path, monkeypatch):
+    """No Stage III (n25_27 cacl2_004, seed 4: N 3.0e25, t_c 266.5 nm, E_e 241 MPa, p 181
+    kPa): p and E_e are held at Table 1's 115 MPa and 80 kPa, which moves t_c by -0.9 % (with
+    the true p and E_e fixed: 264.0 nm; held: 261.6 nm). Their prior error
+    (_stage23_fit.HELD_SIGMA_LN, a factor 10 at 2 sigma) is carried by t_c: the truth within
+    3 of its errors (measured z -2.9), where the held values taken as exact put it at z -3.5
+    (session 11's 'wrong inside the wall')."""
+    from afmcell.fitting import _stage23_fit, synth_fe
+    z, shipped = {}, _stage23_fit.HELD_SIGMA_LN
+    for sigma in (shipped, 0.0):
+        monkeypatch.setattr(_stage23_fit, "HELD_SIGMA_LN", sigma)
+        fits = _stored_fe_fits(tmp_path / str(sigma), N25_27_RUNS, "cacl2", ["cacl2_004"], n=5,
+                               seed=4, box={**synth_fe.BOX, "N": (1e25, 1e27, "log")})
+        res, truth = fits["cacl2_004"]
+        assert not {s.name: s.present for s in res.stages}["III"]
+        t = res.parameters["t_c"]
+        assert t.status == "fitted"
+        z[sigma] = (t.value - truth["contact_model"]["t_c"]) / t.stderr
+        if sigma:
+            held = res.models["gel"]["systematic"]
+            assert held["E_e"]["held_at"] == 115e6 and held["p"]["held_at"] == 80e3
+    assert abs(z[shipped]) < 3.0 < abs(z[0.0]), z
+
+
+def test_joint_double_layer_fit_tries_one_start_more(tmp_path):
+    """n25_27 milliq_001 with noise seed 402 (N 1.4e25, t_c 155 nm, sigma_c -2.0e-4): its
+    double layer's tail merges with Stage II, so the double layer is fitted jointly. With 3
+    starts every start ended on a thick capsule under a small double layer (t_c 357 nm,
+    sigma_c -2.7e-5, chi-square 556 against 459, z 33 to 65); with the joint double layer's
+    extra start (_stage23_fit.JOINT_DL_EXTRA_STARTS) the fit finds the cell."""
+    from afmcell.fitting import synth_fe
+    from afmcell.fitting.pipeline import fit_file
+    from afmcell.fitting.settings import FitSettings
+    from afmcell.fitting.synth import load_truth
+    if not N25_27_RUNS.exists():
+        pytest.skip("tests/data/fe_box_runs_n25_27.npz is not present")
+    synth_fe.generate_fe(tmp_path, n=5, seed=4, box={**synth_fe.BOX, "N": (1e25, 1e27, "log")},
+                         from_runs=N25_27_RUNS, conditions=("milliq",), noise_seed=402)
+    path = tmp_path / "milliq" / "milliq_001.csv"
+    cm = load_truth(path)["contact_model"]
+    res = next(fit_file(path, FitSettings(cell_radius=cm["R"])))
+    assert len(res.models["gel"]["starts"]) == 4
+    for n, tol in (("t_c", 0.03), ("N", 0.05)):
+        p = res.parameters[n]
+        assert p.status == "fitted" and abs(p.value / cm[n] - 1) < tol, (n, p)
+
+
 def test_contact_placed_by_the_stage23_fit_where_no_measurement_places_it(tmp_path):
     """A high-N CaCl2 cell (no Stage I: 0.55 nm Debye length), cacl2_006 of the stored high-N
     runs (N 2.4e24, t_c 305 nm): the onset of measurable force lies 77 nm after the true

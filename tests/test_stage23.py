@@ -501,6 +501,34 @@ def test_systematic_tilt_is_marginalised_about_zero():
     assert rep["capsule_tilt"]["posterior_sigma"] < sigma      # the data constrain a tilt
 
 
+def test_held_parameter_is_marginalised_in_its_logarithm():
+    """A held physical parameter ``{"sigma_ln": s, "at": E0}`` (no Stage III: p and E_e at
+    Table 1's values): for a model ``A g(d) + k d + c / E`` its Jacobian column is the
+    derivative in ``ln E`` at ``E0``, ``-c/E0``, not in ``E`` (a factor ``E0`` apart), so the
+    marginal is the closed form with that column; the report records where it was held."""
+    from afmcell.fitting import identify
+    d = np.linspace(0.02, 1.0, 50)
+    g = d ** 2
+    noise, A, k, c, E0, s = 0.05, 2.0, 0.7, 3e7, 1.15e8, 1.15
+
+    def resid_q(q, extra=None):
+        E = (extra or {}).get("E_e", E0)
+        return (A * g + k * d + c / E0 * d - (q["A"] * g + q["k"] * d + c / E * d)) / noise
+
+    qv = np.array([A, k])
+    J = identify.jacobian(lambda z: resid_q(dict(zip(["A", "k"], z))), qv, rel_step=1e-6)
+    cov, rep = identify.marginal_covariance(J, resid_q, qv, ["A", "k"],
+                                            {"E_e": {"sigma_ln": s, "at": E0}})
+    G = np.column_stack([g, d]) / noise
+    col = (c / E0) * d / noise          # d r / d ln E: r grows by (c/E) dlnE d / noise
+    u = G.T @ col
+    expect = np.linalg.inv(G.T @ G - np.outer(u, u) / (1 / s ** 2 + col @ col))
+    assert np.allclose(cov, expect, rtol=1e-4)
+    assert cov[1, 1] > 2 * identify.covariance_from_jacobian(J)[1, 1]
+    assert rep["E_e"]["held_at"] == E0 and rep["E_e"]["scale"] == "ln"
+    assert rep["E_e"]["prior_sigma"] == s
+
+
 def test_free_double_layer_prior_holds_an_amplitude_the_data_do_not_tell():
     """``double_layer_free["prior"] = (mean, sigma)``: a Gaussian prior on the amplitude (the
     short Debye length's force at contact under an unresolved Stage I, _stage23_fit). On a

@@ -53,6 +53,18 @@ MISFIT_REDCHI = 25.0      # residual rms above 5x the noise: the model does not 
 SEPARATION_CORR = 0.99
 REDCHI_OK = 2.0
 MODEL = f"Stage II/III fit (envelope: FE table; {CAPSULE_LABEL})"
+#: the prior error in ``ln p`` and ``ln E_e`` where no Stage III is segmented and both are held at
+#: Table 1's values: a factor 10 either way at 2 sigma, about the fit box (5-500 MPa, 1-500 kPa)
+#: about Table 1's 115 MPa and 80 kPa; t_c and N carry it (session 12: a soft-envelope cell,
+#: E_e 21 MPa, p 250 kPa, had t_c at z 4.8-8.6 in all five noise draws without it); 0 takes the
+#: held values as exact
+HELD_SIGMA_LN = math.log(10.0) / 2.0
+#: starts added to the Stage II/III fit's multi-start where the double layer is fitted jointly
+#: (its tail merged with Stage II): a large double layer on a thin capsule and a small one on a
+#: thick capsule are two basins, and 3 starts found only the thick one on a dense Milli-Q
+#: curve (n25_27 milliq_001, seed 402: t_c 357 nm against 155, chi-square 556 against 459;
+#: docs/inversion.md, session 12)
+JOINT_DL_EXTRA_STARTS = 1
 #: the free double layer of a curve without a Stage I fit (joint_double_layer): the Debye length
 #: it needs, and its amplitude's signal-to-error ratio for sigma_c to be reported from it
 DL_JOINT_MIN_DECAY = 5e-9
@@ -229,6 +241,10 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
         # the contact's error is the fit's dx prior), carried by t_c and N: left out, Milli-Q's
         # N errors were 1.24x too small (pull std over 39 high-N curves, session 11)
         systematic["double_layer_scale"] = float(fit1.sigma_c_stderr_fit / abs(fit1.sigma_c))
+    for n, v in (held.items() if HELD_SIGMA_LN else ()):
+        # no Stage III: p and E_e held at Table 1's values, their uncertainty carried by t_c
+        # and N (the envelope's share of Stage II and the capsule's thinning depend on them)
+        systematic[n] = {"sigma_ln": HELD_SIGMA_LN, "at": v}
     kw23 = dict(noise=noise, fix=fix, priors=priors or None,
                 seed=st.seed if st.seed is not None else 0, double_layer=dl,
                 double_layer_level=F_dl0, other_params={"R": R}, hertz=hertz,
@@ -251,8 +267,10 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
                     "t_c is not determined by Stage II (" + str(res.parameters["t_c"].reason)
                     + "): the double layer's pN under the contact is not fitted either")}
         else:
-            res = fit_stage23(d, f, model, starts=st.stage23_starts, double_layer_free=dl_free,
-                              profile=bool(st.stage23_profile), **kw23)
+            # the joint double layer trades with a thick capsule: one start more (session 12)
+            res = fit_stage23(d, f, model, starts=st.stage23_starts + (
+                JOINT_DL_EXTRA_STARTS if dl_free else 0), double_layer_free=dl_free,
+                profile=bool(st.stage23_profile), **kw23)
     except AfmcellError as err:
         return (_all_nd(f"the Stage II/III fit failed: {err}"), *empty)
     if st.refine == "fe" and res.parameters["t_c"].value is not None:

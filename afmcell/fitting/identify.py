@@ -135,28 +135,41 @@ def extra_derivative(resid, q, name: str, x: float, h: float, *, log: bool = Fal
 def marginal_covariance(J, resid_q, qv, free, systematic):
     """``(cov_q, report)``: the covariance in ``q`` of the free parameters ``free`` (at ``qv``,
     Jacobian ``J`` of the residuals ``resid_q(q, extra=None)``), with each
-    ``systematic`` nuisance ``s`` (``{name: sigma}``; at 1, or at 0 for a ``*_tilt``)
-    marginalised: the Jacobian gets the column ``dr/ds`` (central difference, step 1e-3)
-    and a prior row ``1/sigma``, and the free block of the inverse is kept. ``report``: per
-    nuisance its prior and the error the data leave it (below ``sigma`` where the curve itself
-    constrains it)."""
+    ``systematic`` nuisance ``s`` marginalised: ``{name: sigma}`` a relative scale (at 1, or
+    at 0 for a ``*_tilt``), or ``{name: {"sigma_ln": s, "at": value}}`` a physical parameter
+    held at ``value`` whose logarithm has the prior error ``s`` (a parameter the data do not
+    determine, held at a reference value). The Jacobian gets the column ``dr/ds`` (central
+    difference, step 1e-3) and a prior row ``1/sigma``, and the free block of the inverse is
+    kept. ``report``: per nuisance its prior and the error the data leave it (below
+    ``sigma`` where the curve itself constrains it)."""
     if not systematic:
         return covariance_from_jacobian(J), {}
     names = list(systematic)
     base = dict(zip(free, qv))
     h = 1e-3
-    at = {n: (0.0 if n.endswith("_tilt") else 1.0) for n in names}     # the value as fitted
-    cols = [extra_derivative(resid_q, base, n, at[n], h) for n in names]
+    cols, sigmas = [], []
+    for n in names:
+        spec = systematic[n]
+        if isinstance(spec, Mapping):          # a held physical parameter, in its logarithm
+            cols.append(extra_derivative(resid_q, base, n, float(spec["at"]), h, log=True))
+            sigmas.append(float(spec["sigma_ln"]))
+        else:                                  # a relative scale at 1, or a tilt at 0
+            cols.append(extra_derivative(resid_q, base, n, 0.0 if n.endswith("_tilt")
+                                         else 1.0, h))
+            sigmas.append(float(spec))
     k, m = J.shape[1], len(names)
     Ja = np.zeros((J.shape[0] + m, k + m))
     Ja[:J.shape[0], :k] = J
-    for j, (n, col) in enumerate(zip(names, cols)):
+    for j, col in enumerate(cols):
         Ja[:J.shape[0], k + j] = col
-        Ja[J.shape[0] + j, k + j] = 1.0 / float(systematic[n])
+        Ja[J.shape[0] + j, k + j] = 1.0 / sigmas[j]
     cov = covariance_from_jacobian(Ja)
-    report = {n: {"prior_sigma": float(systematic[n]),
+    report = {n: {"prior_sigma": sigmas[j],
                   "posterior_sigma": float(math.sqrt(max(cov[k + j, k + j], 0.0)))}
               for j, n in enumerate(names)}
+    for n in names:
+        if isinstance(systematic[n], Mapping):
+            report[n].update(held_at=float(systematic[n]["at"]), scale="ln")
     return cov[:k, :k], report
 
 

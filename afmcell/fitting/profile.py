@@ -36,9 +36,11 @@ VALLEY_CORR = 0.99
 VALLEY_RESTART_DROP = 0.1
 #: the FE surrogate's own relative error on a fitted E_e, added to its error in quadrature
 #: by the Stage II/III fit when its forward model has an error (``model_rel_error`` > 0): on
-#: 330 FE-made curves E_e's errors have a floor of ~8 % at any stated error; 5 % brings both
-#: boxes' 68 % coverage into 60-76 % (docs/inversion_history.md, session 7)
-E_E_MODEL_REL_ERROR = 0.05
+#: 330 FE-made curves E_e's errors have a floor of ~8 % at any stated error; 5 % brought both
+#: boxes' 68 % coverage into 60-76 % (docs/inversion_history.md, session 7); with the cell
+#: model's Stage III correction (session 12) 5 % covers 77 / 68 % of the two boxes, 4.5 %
+#: 75 / 66 % (recomputed from the fits' errors), so the same calibration gives 4.5 %
+E_E_MODEL_REL_ERROR = 0.045
 #: the forward model's own error in ``p``: fitted with ``E_e`` fixed at the truth, the rms
 #: relative error of the reported ``p`` over the 76 stored full FE runs (tests/data
 #: fe_box_runs*.npz, 10 pN, 2 noise seeds) was 10.8 % (mean +9.5 %, session 9); with the cell

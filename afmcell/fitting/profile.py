@@ -32,8 +32,11 @@ from .identify import LN10, covariance_from_jacobian, extra_derivative
 #: :func:`valley_interval` instead of the Jacobian's linear marginal (docs/inversion.md)
 VALLEY_CORR = 0.99
 #: the drop in chi-square (in units of the error scale) below the fit's optimum, seen by the
-#: E_e valley walk, above which the Stage II/III fit is restarted from the walk's lowest point
-VALLEY_RESTART_DROP = 0.1
+#: E_e valley walk, above which the Stage II/III fit is restarted from the walk's lowest point:
+#: 0.25, a minimum half a standard error away along the valley (0.1 in sessions 8-11; with the
+#: Stage III correction, session 12, 3 of the 20 CaCl2 sample curves were restarted for drops of
+#: 0.11-0.18, moving chi-square by 0.11-0.30 at 0.3-0.4 s each, the worst fit 0.82 -> 1.02 s)
+VALLEY_RESTART_DROP = 0.25
 #: the FE surrogate's own relative error on a fitted E_e, added to its error in quadrature
 #: by the Stage II/III fit when its forward model has an error (``model_rel_error`` > 0): on
 #: 330 FE-made curves E_e's errors have a floor of ~8 % at any stated error; 5 % brought both

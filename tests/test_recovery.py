@@ -109,35 +109,40 @@ def _stage3_against_fe(path, stage3):
 
 
 def test_stage3_correction_holds_on_the_held_out_high_n_runs():
-    """cell_model.STAGE3_STIFFENING / STAGE3_DELAY were measured on the 50 box-1 runs alone
+    """cell_model.STAGE3_DELAY / STAGE3_DECAY were measured on the 50 box-1 runs alone
     (session 12). On the 26 high-N runs, held out: the Stage III slope's deficit against the
     full FE, -1.40 % (median) without the correction, is within 0.8 % with it (measured
-    +0.46 %), and the median over runs of the worst Stage III point falls (7.1 -> 4.0 %)."""
+    -0.63 %), and the median over runs of the worst Stage III point falls (7.1 -> 3.6 %)."""
     s0, w0 = _stage3_against_fe(HIGH_N_RUNS, (0.0, 0.0))
     s1, w1 = _stage3_against_fe(HIGH_N_RUNS, None)
     assert len(s1) == 26
     assert np.median(s0) < -0.012                       # the deficit is there without it
     assert abs(np.median(s1)) < 0.008, np.median(s1)
-    assert np.median(w1) < 0.8 * np.median(w0), (np.median(w0), np.median(w1))
+    assert np.median(w1) < 0.6 * np.median(w0), (np.median(w0), np.median(w1))
 
 
 def test_stage3_fade_and_the_plain_series():
-    """The correction fades out linearly as the plate model's K_III stiffens the wall, and
-    the plain series (coupling=False) does not carry it."""
-    from afmcell.fitting.cell_model import CellModel, STAGE3_FADE, stage3_fade
+    """The correction: beyond the capsule's compaction the model's force comes later (the
+    compacted capsule's yield, up to STAGE3_DELAY) and rejoins the uncorrected one a few
+    STAGE3_DECAY deeper; Stage II is untouched. It fades out linearly as the plate model's
+    K_III stiffens the wall, and the plain series (coupling=False) does not carry it."""
+    from afmcell.fitting.cell_model import (CellModel, STAGE3_DECAY, STAGE3_DELAY,
+                                            STAGE3_FADE, stage3_fade)
     from afmcell.params import medium
     assert stage3_fade(1.0) == 1.0 and stage3_fade(1.0 + STAGE3_FADE) == 0.0
     assert stage3_fade(1.0 + 0.5 * STAGE3_FADE) == pytest.approx(0.5)
     assert stage3_fade(3.0) == 0.0
     cell = {"t_c": 200e-9, "N": 2e23, "p": 1e5, "E_e": 1e8, "R": 350e-9}
-    d = np.linspace(1e-9, 260e-9, 200)
+    d = np.linspace(1e-9, 300e-9, 600)
     kw = dict(c0=medium("cacl2").c0, R_t=20e-9, half_angle=math.radians(15))
     on, off = CellModel(**kw)(cell, d), CellModel(stage3=(0.0, 0.0), **kw)(cell, d)
-    deep = d > 230e-9
-    # beyond the compaction: about 1.2 % stiffer increments, 0.38 nm later
-    assert 0.002 < np.median(on[deep] / off[deep] - 1) < 0.02
-    early = d < 150e-9
-    assert np.allclose(on[early], off[early], rtol=1e-12)     # Stage II untouched
+    i3 = int(np.argmax(off > 0.3e-9))                   # early Stage III
+    slope = (off[i3 + 1] - off[i3 - 1]) / (d[i3 + 1] - d[i3 - 1])
+    lag = (off[i3] - on[i3]) / slope                     # the depth by which it is later
+    assert 0.5 * STAGE3_DELAY < lag < 1.05 * STAGE3_DELAY, lag
+    deep = d > d[i3] + 8 * STAGE3_DECAY
+    assert deep.sum() > 10 and np.max(np.abs(on[deep] / off[deep] - 1)) < 0.002
+    assert np.allclose(on[: i3 - 40], off[: i3 - 40], rtol=1e-12)     # Stage II untouched
     plain = dict(kw, coupling=False)
     assert np.allclose(CellModel(**plain)(cell, d),
                        CellModel(stage3=(0.0, 0.0), **plain)(cell, d), rtol=1e-12)

@@ -367,6 +367,31 @@ def test_n_at_the_box_bound_blocks_t_c_only_without_a_measured_contact():
     assert inside["t_c"].status == "fitted" and inside["N"].status == "fitted"
 
 
+def test_t_c_at_the_box_bound_blocks_n():
+    """_bounds: t_c pinned at the bottom of the fit box (50 nm) leaves N whatever that pin
+    needs (session 12, with E_e fixed: t_c at 50 nm, N 8.6e24 reported at z 2.5 against a
+    true 9.5e22), so N is not determinable too, whether or not the contact is measured; a
+    fixed t_c or one inside the box leaves N fitted."""
+    from types import SimpleNamespace
+    from afmcell.fitting._stage23_fit import _bounds
+    from afmcell.fitting.results import ParamResult
+    from afmcell.fitting.stage23 import DEFAULT_BOX
+    best = {"t_c": DEFAULT_BOX["t_c"][0], "N": 8.6e24, "p": 8e4, "E_e": 1.15e8}
+    params = {n: ParamResult(n, v, "", "fitted", stderr=0.01 * v) for n, v in best.items()}
+    model = SimpleNamespace(base={"R": 350e-9, "t_e": 26e-9}, s_max=0.3)
+    for measured in (True, False):
+        out = _bounds(params, best, {}, {}, model, contact_measured=measured)
+        assert out["t_c"].status == "not_determinable" and "bound" in out["t_c"].reason
+        assert out["N"].status == "not_determinable" and "t_c" in out["N"].reason
+        assert "--fix t_c" in out["N"].reason
+        assert out["p"].status == out["E_e"].status == "fitted"
+    fixed = dict(params, t_c=ParamResult("t_c", best["t_c"], "", "fixed"))
+    out = _bounds(fixed, best, {}, {"t_c": best["t_c"]}, model)
+    assert out["N"].status == "fitted"
+    inside = _bounds(params, dict(best, t_c=150e-9), {}, {}, model)
+    assert inside["N"].status == "fitted"
+
+
 def toy_contact(params, d):
     """``toy_fixed_onset`` with no force before contact (depth < 0), as the cell model."""
     return toy_fixed_onset(params, np.clip(d, 0.0, None))

@@ -103,11 +103,11 @@ def test_outside_the_table_is_refused():
 #: two cells, sample_curves/fe_runs.npz, `afmcell generate --forward fe`)
 FE_RUNS = ROOT / "sample_curves" / "fe_runs.npz"
 #: measured (docs/inversion_history.md, "The cell model against full FE runs"), over the 40
-#: stored
-#: runs, with the capsule's thinning by turgor: Stage II median of the run worsts 2.0 %, Stage
-#: III median of the run medians 1.4 %, the II -> III onset within 0.5 nm (without the
-#: thinning: 4.3 % and 0.3-1.9 nm late)
-STAGE2_TOL, STAGE3_TOL, ONSET_TOL = 0.04, 0.03, 1.5e-9
+#: stored runs, with the capsule's thinning by turgor: Stage II median of the run worsts
+#: 2.0 %, Stage III median of the run medians 1.4 % (without the thinning: 4.3 % and 0.3-1.9
+#: nm late); with the Stage III correction (session 12) the II -> III onset, read on a 0.01 nm
+#: grid, within 0.25 nm of the FE's (rms 0.11 nm; without it 0.49 nm early, up to 0.62 nm)
+STAGE2_TOL, STAGE3_TOL, ONSET_TOL = 0.04, 0.03, 0.4e-9
 
 
 @pytest.fixture(scope="module")
@@ -181,11 +181,11 @@ def test_fit_recovers_t_c_and_k_and_flags_p_E_e(cacl2):
 def test_p_with_E_e_fixed_carries_the_stage3_model_error(cacl2):
     """E_e fixed at the truth. Before session 9 p came out 107 +- 10 kPa for 72 kPa (3.5
     sigma, a strict xfail): at Table 1's turgor strain Stage III hardly depends on p, and the
-    cell model's few % of Stage III error was not in p's error. That error, stated as 5 % of
-    E_e (E_E_MODEL_REL_ERROR), carried to p by d ln p / d ln E_e (about 4.5 here) is about
-    22 %: p is flagged (over the 15 % to which it is reported), and its best value lies within
-    2 of its widened errors of the truth."""
-    from afmcell.fitting.profile import E_E_MODEL_REL_ERROR
+    cell model's Stage III error was not in p's error. With E_e fixed p carries
+    P_MODEL_REL_ERROR, measured in that setting (session 12; before, E_E_MODEL_REL_ERROR
+    carried by d ln p / d ln E_e, about 8 here); its best value lies within 2 of its errors of
+    the truth (measured 62.6 kPa, 16 %: flagged, over the 15 % to which p is reported)."""
+    from afmcell.fitting.profile import LN10, P_MODEL_REL_ERROR
     cell_, run, model = cacl2
     d, F, Fn, noise = _from_run(run, seed=5)
     res = fit_stage23(d, Fn, model, noise=noise, starts=2, seed=2, fix={"E_e": cell_["E_e"]},
@@ -194,22 +194,25 @@ def test_p_with_E_e_fixed_carries_the_stage3_model_error(cacl2):
     p = res.parameters["p"]
     assert res.parameters["E_e"].status == "fixed"
     pe = res.models["gel"]["p_model_error"]
-    assert 2.0 < pe["ratio_dlnp_dlnE_e"] < 10.0, pe
+    assert pe["E_e_fixed"] is True
+    assert pe["model_stderr_log10"] == pytest.approx(P_MODEL_REL_ERROR / LN10)
+    assert 2.0 < pe["ratio_dlnp_dlnE_e"] < 15.0, pe
     rel = res.verdicts["p"].relative_stderr
-    assert rel > abs(pe["ratio_dlnp_dlnE_e"]) * E_E_MODEL_REL_ERROR * 0.999
-    assert p.status == "not_determinable" and "exceeds" in p.reason and "--fix" in p.reason
+    assert rel > P_MODEL_REL_ERROR
     assert abs(res.best["p"] / cell_["p"] - 1) < 2 * rel
+    if p.status == "not_determinable":
+        assert "exceeds" in p.reason and "--fix" in p.reason
 
 
 @pytest.mark.slow
 def test_p_model_rel_error_is_the_measured_error_of_p_with_E_e_fixed():
     """profile.P_MODEL_REL_ERROR against p fitted with E_e fixed at the truth on the 76 stored
     full FE runs of the two boxes (10 pN white noise, seed 5). With the Stage III correction
-    (cell_model.STAGE3_STIFFENING, session 12) the rms error of the reported p is 3.6 % (26
-    fitted; 10.8 % before it, session 9), below the 8 % the model error states, which the
-    pipeline's curves need (docs/inversion.md: 5 % covers 61 / 58 % of them, 8 % 65 / 60 %).
-    Without the correction the rms is beyond 0.75 of it and this fails; so does a p that is
-    fitted on fewer than a quarter of the runs. The intervals cover at least 68 %."""
+    (cell_model.STAGE3_DELAY, session 12) the rms error of the reported p is 2.8 % (29
+    fitted; 10.8 % before it, session 9), below the 4 % the model error states, which the
+    pipeline's curves need (docs/inversion.md). Without the correction the rms is beyond it
+    and this fails; so does a p that is fitted on fewer than a quarter of the runs. The
+    intervals cover at least 68 %."""
     from afmcell.fitting.profile import P_MODEL_REL_ERROR
     from afmcell.fitting.synth_fe import load_runs
     errs, covered = [], []
@@ -228,7 +231,7 @@ def test_p_model_rel_error_is_the_measured_error_of_p_with_E_e_fixed():
           f"coverage {np.mean(covered):.2f}")
     assert len(errs) >= 19, len(errs)
     rms = math.sqrt(np.mean(np.square(errs)))
-    assert rms < 0.75 * P_MODEL_REL_ERROR, rms
+    assert rms < P_MODEL_REL_ERROR, rms
     assert np.mean(covered) >= 0.68, np.mean(covered)
 
 

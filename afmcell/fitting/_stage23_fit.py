@@ -456,7 +456,7 @@ def _bounds(params, best, priors, fix, model, contact_measured: bool = True):
     except ``p`` at its lower bound: there the turgor's part of the Stage III stiffness
     vanishes (``g(tau) -> 1``) and the slope fixes ``E_e`` alone. Without a measured contact
     ``t_c`` rests on the Stage II shape that ``N`` scales, so ``N`` at a bound blocks ``t_c``
-    too."""
+    too; and ``t_c`` at a bound always blocks ``N``."""
     box = {**DEFAULT_BOX, **{k: (lo, hi, DEFAULT_BOX[k][2]) for k, (lo, hi) in priors.items()}}
     out, hit = dict(params), {}
     for n in NAMES:
@@ -485,6 +485,12 @@ def _bounds(params, best, priors, fix, model, contact_measured: bool = True):
     for a, b in (("p", "E_e"), ("E_e", "p")):
         if a in hit and out[b].status == "fitted":
             out[b] = _nd(b, f"fitted jointly with {a}, which it compensates: {hit[a]}")
+    if "t_c" in hit and "N" not in fix and out["N"].status == "fitted":
+        # the capsule's force scales with N at a given t_c: with t_c pinned at a bound, N
+        # is what the pin leaves it (session 12: t_c at 50 nm, N 8.6e24 against 9.5e22)
+        out["N"] = _nd("N", f"fitted jointly with t_c, which lies at the bound of the fit box "
+                            f"({hit['t_c']}): N is only what that bound leaves it; fix t_c "
+                            "with --fix t_c=VALUE (e.g. from imaging)")
     if "N" in hit and not contact_measured and "t_c" not in fix and \
             out["t_c"].status == "fitted":
         out["t_c"] = _nd("t_c", f"the contact is not resolved by a measurement, so t_c rests "

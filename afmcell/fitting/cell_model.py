@@ -36,10 +36,10 @@ point-load stiffness of the pressurised sphere
 The coupling fits no constant; ``coupling=False`` gives the plain series (``K_II = K_III = 1``,
 no Stage III correction).
 
-**Stage III under the compacted capsule** (measured, :data:`STAGE3_STIFFENING`): the full FE's
-envelope responds 1.2 % stiffer to the increments beyond ``F_c``, and 0.38 nm later, than the
-bare envelope under the same force; the composition carries both (``stage3=(0, 0)`` leaves
-them out), faded out where ``K_III`` itself stiffens the wall (:func:`stage3_fade`).
+**Stage III under the compacted capsule** (measured, :data:`STAGE3_DELAY`): in the full FE the
+compacted capsule under the tip yields a further 0.70 nm, fading over 7.4 nm of the envelope's
+deflection; the composition carries it (``stage3=(0, 0)`` leaves it out), faded out where
+``K_III`` itself stiffens the wall (:func:`stage3_fade`).
 """
 
 from __future__ import annotations
@@ -83,28 +83,27 @@ CAPSULE_SCALE_ERROR = 0.011
 CAPSULE_TILT_ERROR = 0.020
 CAPSULE_FORWARD = "fe-capsule-t1"
 #: the full FE's Stage III against the composition's, beyond the capsule's compaction
-#: (docs/inversion.md, "Stage III under the compacted capsule", session 12): over the 50
-#: stored box-1 runs (tests/data/fe_box_runs.npz, K_III <= 1.003) the full capsule-on-envelope
-#: FE is ``F_FE(d) = (1 + a) F(d - delta)`` of the composition, fitted per run by relative
-#: least squares from the II -> III onset + 3 nm: median ``a`` 1.19 % (sd 0.28 %), ``delta``
-#: 0.38 nm (sd 0.17 nm); the bare-envelope FE is matched by the composition to 0.03 % in
-#: slope (session 11), so this is the envelope under the compacted capsule. The wall's
-#: increments are read at ``K_III (1 + a)`` and the compacted capsule takes
-#: ``delta (1 - F_c/F)`` more depth. Held out, the 26 high-N runs: Stage III slope -1.40 ->
-#: +0.46 % (median), the run's worst Stage III point 7.1 -> 4.0 % (median over runs), ``p``
-#: fitted noise-free with ``E_e`` fixed +13.3 -> +6.9 % (median)
-STAGE3_STIFFENING, STAGE3_DELAY = 0.0119, 0.38e-9
+#: (docs/inversion.md, "Stage III under the compacted capsule", session 12): the compacted
+#: capsule under the tip yields a little more, ``delta``, which fades as the envelope deflects,
+#: over ``L``: the compacted capsule takes ``delta (1 - F_c/F) exp(-(w - w_c)/L)`` more depth
+#: (``w`` the envelope's deflection, ``w_c`` at the compaction). Fitted per run (relative least
+#: squares from the II -> III onset + 1 nm, with a stiffening ``(1 + a)`` of the wall's
+#: increments as a third parameter) on the 50 stored box-1 runs (tests/data/fe_box_runs.npz):
+#: median ``a`` 0.01 % (sd 0.21 %: left out), ``delta`` 0.70 nm (sd 0.14 nm), ``L`` 7.4 nm
+#: (quartiles 5.4-8.8 nm). The bare-envelope FE is matched by the composition to 0.03 % in
+#: slope (session 11): this is the capsule, not the envelope. Held out, the 26 high-N runs
+#: (their own medians: 0.76 nm, 4.2 nm) and the dense and soft sets: docs/inversion.md
+STAGE3_DELAY, STAGE3_DECAY = 0.70e-9, 7.4e-9
 #: where the plate model stiffens the wall itself (``K_III > 1``: a dense capsule bends with
-#: the envelope outside the tip) it carries that stiffening: the per-run ``delta`` falls to
-#: ~0 at ``K_III`` 1.02-1.045 (6 high-N runs) and ``a``, ``delta`` scatter on both sides of 0
-#: beyond 1.06 (dense and soft runs); the correction fades out linearly over this much of
-#: ``K_III - 1`` (:func:`stage3_fade`)
+#: the envelope outside the tip) the per-run delay falls to about 0 at ``K_III`` 1.02-1.045
+#: (6 high-N runs) and scatters on both sides of 0 beyond 1.06 (dense and soft runs); the
+#: correction fades out linearly over this much of ``K_III - 1`` (:func:`stage3_fade`)
 STAGE3_FADE = 0.1
 
 
 def stage3_fade(k3: float) -> float:
-    """The share of the Stage III correction (:data:`STAGE3_STIFFENING`,
-    :data:`STAGE3_DELAY`) kept at the wall's ``K_III``: 1 at ``K_III = 1``, falling linearly
+    """The share of the Stage III correction (:data:`STAGE3_DELAY`) kept at the wall's
+    ``K_III``: 1 at ``K_III = 1``, falling linearly
     to 0 at ``1 + STAGE3_FADE``."""
     return min(max(1.0 - (float(k3) - 1.0) / STAGE3_FADE, 0.0), 1.0)
 
@@ -160,8 +159,8 @@ class CellModel:
     capsule table scales exactly with ``R_t/t_c``, the envelope table is for Table 1's tip
     (recorded in :meth:`describe`). ``coupling``: the envelope's share stiffened by the
     capsule bonded on it (``K_II``, ``K_III``, module docstring; measured against the stored
-    full FE runs in docs/highn_coupling.md), else the plain series. ``stage3``: ``(a, delta)``
-    of the Stage III correction, default :data:`STAGE3_STIFFENING`, :data:`STAGE3_DELAY`
+    full FE runs in docs/highn_coupling.md), else the plain series. ``stage3``: ``(delta, L)``
+    of the Stage III correction, default :data:`STAGE3_DELAY`, :data:`STAGE3_DECAY`
     (``(0, 0)``: none).
     """
 
@@ -172,8 +171,8 @@ class CellModel:
         self.capsule = capsule if capsule is not None else load_capsule_table()
         self.c0, self.R_t, self.half_angle, self.n = float(c0), float(R_t), float(half_angle), n
         self.coupling = bool(coupling)
-        # (a, delta) of the Stage III correction (STAGE3_STIFFENING, STAGE3_DELAY)
-        self.stage3_stiffening, self.stage3_delay = (STAGE3_STIFFENING, STAGE3_DELAY) \
+        # (delta, L) of the Stage III correction (STAGE3_DELAY, STAGE3_DECAY)
+        self.stage3_delay, self.stage3_decay = (STAGE3_DELAY, STAGE3_DECAY) \
             if stage3 is None else (float(stage3[0]), float(stage3[1]))
         self.base = dict(self.capsule.base_params)
         for k in ("E_e", "p", "t_c"):
@@ -310,9 +309,8 @@ class CellModel:
         the deflection at which the envelope table is read."""
         dc, Fc, dmax = self.capsule_curve(p)
         w = self.wall(p, dmax)
-        fade = stage3_fade(w["K_III"]) if self.coupling else 0.0
-        k2, k3 = w["K_II"], w["K_III"] * (1.0 + fade * self.stage3_stiffening)
-        delay = fade * self.stage3_delay
+        k2, k3 = w["K_II"], w["K_III"]
+        delay = (stage3_fade(k3) if self.coupling else 0.0) * self.stage3_delay
         # the envelope on a grid to twice the depth: the compacted stage's increments start
         # from the envelope's deflection at F_c under K_III (beyond: the grid is widened)
         g = (2.0 * dtop if self.coupling else dtop) * self._g_unit
@@ -337,9 +335,13 @@ class CellModel:
         d_env = w2 + w3 - np.exp(_loglog_asc(lFm, l3, lgb))
         d_cap = np.exp(_loglog_asc(lF, lfc, ldc))
         beyond = lF > lF_c
-        # compacted: no more depth but the STAGE3_DELAY by which the FE's Stage III is later
-        d_cap = np.where(beyond, dmax + delay * -np.expm1(np.minimum(
-            lF_c - lF, 0.0)), d_cap)
+        # compacted: no more depth but the capsule's yield STAGE3_DELAY, fading over
+        # STAGE3_DECAY of the envelope's deflection beyond the compaction
+        lead = -np.expm1(np.minimum(lF_c - lF, 0.0))              # 1 - F_c/F beyond F_c
+        if delay and self.stage3_decay:
+            w3c = math.exp(_loglog_at(lF_c, l3, lgb)) if l3[0] < lF_c < l3[-1] else 0.0
+            lead = lead * np.exp(-np.maximum(w3 - w3c, 0.0) / self.stage3_decay)
+        d_cap = np.where(beyond, dmax + delay * lead, d_cap)
         return lF, d_env, d_cap, np.where(beyond, w3, w2)   # the last: where w is read
 
     def __call__(self, params: Mapping, depth) -> np.ndarray:
@@ -382,9 +384,8 @@ class CellModel:
                                 "share stiffened by the capsule bonded on it (K_II, K_III: "
                                 "two-layer plate, Vella's sphere)" if self.coupling else
                                 "series: d = d_capsule(F) + d_envelope(F)"),
-                "stage3": {"stiffening": self.stage3_stiffening, "delay": self.stage3_delay,
-                           "delay_unit": "m", "fade_K_III": STAGE3_FADE,
-                           "applied": self.coupling},
+                "stage3": {"delay": self.stage3_delay, "decay": self.stage3_decay,
+                           "unit": "m", "fade_K_III": STAGE3_FADE, "applied": self.coupling},
                 "c0": self.c0, "R_t": self.R_t, "half_angle": self.half_angle}
 
 
@@ -420,9 +421,15 @@ def composition_errors(run: Mapping, cell: Mapping, c0: float, *, R_t: float = 2
         out[name] = ({"median": float(np.median(rel[sel])), "worst": float(np.max(rel[sel])),
                       "n": int(sel.sum())} if sel.any() else None)
     if on.size:
+        # where the model's force first reaches the FE's at the onset, on a 0.01 nm grid about
+        # the onset (the FE's own outputs are 1-2 nm apart there: a crossing read on them is
+        # quantised to that spacing)
         f_on = float(f[on[0]])
-        k = int(np.argmax(fm >= f_on)) if np.any(fm >= f_on) else None
-        out["onset_model"] = float(d[k]) if k is not None else None
+        fine = np.linspace(max(d_on - 10e-9, 1e-12), d_on + 10e-9, 2001)
+        ff = m(prm, fine)
+        k = int(np.argmax(ff >= f_on)) if np.any(ff >= f_on) else None
+        out["onset_model"] = (None if k is None else float(fine[k]) if k == 0 else float(
+            np.interp(f_on, ff[k - 1:k + 1], fine[k - 1:k + 1])))
     return out
 
 

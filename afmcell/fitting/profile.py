@@ -39,21 +39,21 @@ VALLEY_CORR = 0.99
 VALLEY_RESTART_DROP = 0.25
 #: the FE surrogate's own relative error on a fitted E_e, added to its error in quadrature
 #: by the Stage II/III fit when its forward model has an error (``model_rel_error`` > 0): on
-#: 330 FE-made curves E_e's errors have a floor of ~8 % at any stated error; 5 % brought both
-#: boxes' 68 % coverage into 60-76 % (docs/inversion_history.md, session 7); with the cell
-#: model's Stage III correction (session 12) 5 % covers 77 / 68 % of the two boxes, 4.5 %
-#: 75 / 66 % (recomputed from the fits' errors), so the same calibration gives 4.5 %
-E_E_MODEL_REL_ERROR = 0.045
+#: 330 FE-made curves E_e's errors had a floor of ~8 % at any stated error, and 5 % brought
+#: both boxes' 68 % coverage into 60-76 % (docs/inversion_history.md, session 7). With the cell
+#: model's Stage III correction (cell_model.STAGE3_DELAY, session 12) E_e's median error is
+#: 5.2 / 6.2 % and its valley interval alone covers 75 / 72 %; the same calibration gives 2.5 %
+#: (75 / 75 %; docs/inversion.md, session 12)
+E_E_MODEL_REL_ERROR = 0.025
 #: the forward model's own error in ``p``: fitted with ``E_e`` fixed at the truth, the rms
 #: relative error of the reported ``p`` over the 76 stored full FE runs (tests/data
 #: fe_box_runs*.npz, 10 pN, 2 noise seeds) was 10.8 % (mean +9.5 %, session 9); with the cell
-#: model's Stage III correction (cell_model.STAGE3_STIFFENING, session 12) 3.6-5.0 % (mean
-#: +2.5 %). On the 330 pipeline curves (noise 5-20 pN, tilt, double layer) with ``E_e`` fixed
-#: ``p`` is biased more (+7 to +10 %, median): 5 % covers 61 / 58 % of the two boxes, 11 %
-#: 87 / 80 %, 8 % 65 / 60 % (docs/inversion.md, session 12; chosen on those curves).
-#: ``p`` carries the larger of this and the ``E_e`` error carried to it
-#: (:func:`p_model_error`).
-P_MODEL_REL_ERROR = 0.08
+#: model's Stage III correction (cell_model.STAGE3_DELAY, session 12) 2.8-3.3 % (mean -1.0 %).
+#: On the 330 pipeline curves with ``E_e`` fixed ``p`` is biased -6 / -3 % (median), and 4 %
+#: covers 68 / 87 % of the two boxes, 5 % 76 / 87 % (docs/inversion.md, session 12). With
+#: ``E_e`` fixed ``p`` carries this alone; with ``E_e`` free the larger of this and the ``E_e``
+#: error carried to it (:func:`p_model_error`).
+P_MODEL_REL_ERROR = 0.04
 
 
 @dataclass(frozen=True)
@@ -423,7 +423,8 @@ def e_e_error(resid, q, J, i_e, i_p, corr, se_log, best, x_of_q, *, threshold, c
     return entry, float(se_log), warnings, lower_q
 
 
-def p_model_error(resid, q: Mapping, best: Mapping, se_log: float, *, h: float = 1e-3):
+def p_model_error(resid, q: Mapping, best: Mapping, se_log: float, *, h: float = 1e-3,
+                  e_e_fixed: bool = False):
     """``p``'s error (log10 coordinate) with the forward model's Stage III error carried to it:
     ``(se_log, entry)``.
 
@@ -435,15 +436,18 @@ def p_model_error(resid, q: Mapping, best: Mapping, se_log: float, *, h: float =
     So ``p`` carries ``|ratio| E_E_MODEL_REL_ERROR`` in quadrature, or
     :data:`P_MODEL_REL_ERROR` (``p``'s model error measured directly) where that is larger: at a
     small turgor strain, where Stage III hardly depends on ``p``, a few % of model error in
-    the slope is tens of % of ``p`` (docs/inversion_history.md, session 9)."""
+    the slope is tens of % of ``p`` (docs/inversion_history.md, session 9). With ``E_e``
+    fixed (``e_e_fixed``) ``p`` carries :data:`P_MODEL_REL_ERROR` alone: it is measured in
+    that very setting, and ``E_e``'s model error is not ``E_e``'s any more (session 12)."""
     g_e, g_p = (extra_derivative(resid, q, n, best[n], h, log=True) for n in ("E_e", "p"))
     gg = float(g_p @ g_p)
     if not gg > 0 or not np.all(np.isfinite(g_e)) or not np.all(np.isfinite(g_p)):
         return float(se_log), None
     ratio = float(g_e @ g_p) / gg
-    extra = max(abs(ratio) * E_E_MODEL_REL_ERROR, P_MODEL_REL_ERROR) / LN10
+    extra = (P_MODEL_REL_ERROR if e_e_fixed else
+             max(abs(ratio) * E_E_MODEL_REL_ERROR, P_MODEL_REL_ERROR)) / LN10
     return float(math.hypot(se_log, extra)), {
         "ratio_dlnp_dlnE_e": ratio, "model_stderr_log10": extra,
-        "p_model_rel_error": P_MODEL_REL_ERROR,
-        "note": "the Stage III model error in p: the larger of E_e_model_rel_error carried to "
-                "p and p_model_rel_error"}
+        "p_model_rel_error": P_MODEL_REL_ERROR, "E_e_fixed": bool(e_e_fixed),
+        "note": "the Stage III model error in p: p_model_rel_error with E_e fixed, else the "
+                "larger of E_e_model_rel_error carried to p and p_model_rel_error"}

@@ -48,11 +48,10 @@ E_E_MODEL_REL_ERROR = 0.025
 #: the forward model's own error in ``p``: fitted with ``E_e`` fixed at the truth, the rms
 #: relative error of the reported ``p`` over the 76 stored full FE runs (tests/data
 #: fe_box_runs*.npz, 10 pN, 2 noise seeds) was 10.8 % (mean +9.5 %, session 9); with the cell
-#: model's Stage III correction (cell_model.STAGE3_DELAY, session 12) 2.8-3.3 % (mean -1.0 %).
-#: On the 330 pipeline curves with ``E_e`` fixed ``p`` is biased -6 / -3 % (median), and 4 %
-#: covers 68 / 87 % of the two boxes, 5 % 76 / 87 % (docs/inversion.md, session 12). With
-#: ``E_e`` fixed ``p`` carries this alone; with ``E_e`` free the larger of this and the ``E_e``
-#: error carried to it (:func:`p_model_error`).
+#: model's Stage III correction (cell_model.STAGE3_DELAY, session 12) 2.8-3.3 % over the 29-30
+#: reported (mean -1.0 %). ``p`` carries the larger of this and the ``E_e`` error carried to it
+#: (:func:`p_model_error`); on the 330 pipeline curves with ``E_e`` fixed that covers 84 / 88 %
+#: of the two boxes (docs/inversion.md, session 12)
 P_MODEL_REL_ERROR = 0.04
 
 
@@ -423,8 +422,7 @@ def e_e_error(resid, q, J, i_e, i_p, corr, se_log, best, x_of_q, *, threshold, c
     return entry, float(se_log), warnings, lower_q
 
 
-def p_model_error(resid, q: Mapping, best: Mapping, se_log: float, *, h: float = 1e-3,
-                  e_e_fixed: bool = False):
+def p_model_error(resid, q: Mapping, best: Mapping, se_log: float, *, h: float = 1e-3):
     """``p``'s error (log10 coordinate) with the forward model's Stage III error carried to it:
     ``(se_log, entry)``.
 
@@ -436,18 +434,17 @@ def p_model_error(resid, q: Mapping, best: Mapping, se_log: float, *, h: float =
     So ``p`` carries ``|ratio| E_E_MODEL_REL_ERROR`` in quadrature, or
     :data:`P_MODEL_REL_ERROR` (``p``'s model error measured directly) where that is larger: at a
     small turgor strain, where Stage III hardly depends on ``p``, a few % of model error in
-    the slope is tens of % of ``p`` (docs/inversion_history.md, session 9). With ``E_e``
-    fixed (``e_e_fixed``) ``p`` carries :data:`P_MODEL_REL_ERROR` alone: it is measured in
-    that very setting, and ``E_e``'s model error is not ``E_e``'s any more (session 12)."""
+    the slope is tens of % of ``p`` (docs/inversion_history.md, session 9). Also with ``E_e``
+    fixed: carried with :data:`P_MODEL_REL_ERROR` alone, 2-3 of 60 fits of the stored runs
+    had ``p`` 27-34 % off at z > 3, stiff envelopes at a small strain (session 12)."""
     g_e, g_p = (extra_derivative(resid, q, n, best[n], h, log=True) for n in ("E_e", "p"))
     gg = float(g_p @ g_p)
     if not gg > 0 or not np.all(np.isfinite(g_e)) or not np.all(np.isfinite(g_p)):
         return float(se_log), None
     ratio = float(g_e @ g_p) / gg
-    extra = (P_MODEL_REL_ERROR if e_e_fixed else
-             max(abs(ratio) * E_E_MODEL_REL_ERROR, P_MODEL_REL_ERROR)) / LN10
+    extra = max(abs(ratio) * E_E_MODEL_REL_ERROR, P_MODEL_REL_ERROR) / LN10
     return float(math.hypot(se_log, extra)), {
         "ratio_dlnp_dlnE_e": ratio, "model_stderr_log10": extra,
-        "p_model_rel_error": P_MODEL_REL_ERROR, "E_e_fixed": bool(e_e_fixed),
-        "note": "the Stage III model error in p: p_model_rel_error with E_e fixed, else the "
-                "larger of E_e_model_rel_error carried to p and p_model_rel_error"}
+        "p_model_rel_error": P_MODEL_REL_ERROR,
+        "note": "the Stage III model error in p: the larger of E_e_model_rel_error carried to "
+                "p and p_model_rel_error"}

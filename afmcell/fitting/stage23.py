@@ -387,8 +387,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     p_entry = None                         # the Stage III model error, carried to p
     if "p" in free and model_rel_error and coords["p"].scale == "log":
         i_p = free.index("p")
-        se_t[i_p], p_entry = p_model_error(resid_q, qbest, best, se_t[i_p],
-                                           e_e_fixed="E_e" not in free)
+        se_t[i_p], p_entry = p_model_error(resid_q, qbest, best, se_t[i_p])
     # determined combinations
     combos, combo_out = {}, {}
     if "p" in free and "E_e" in free:

@@ -95,16 +95,18 @@ CAPSULE_FORWARD = "fe-capsule-t1"
 #: (their own medians: 0.76 nm, 4.2 nm) and the dense and soft sets: docs/inversion.md
 STAGE3_DELAY, STAGE3_DECAY = 0.70e-9, 7.4e-9
 #: where the plate model stiffens the wall itself (``K_III > 1``: a dense capsule bends with
-#: the envelope outside the tip) the per-run delay falls to about 0 at ``K_III`` 1.02-1.045
-#: (6 high-N runs) and scatters on both sides of 0 beyond 1.06 (dense and soft runs); the
-#: correction fades out linearly over this much of ``K_III - 1`` (:func:`stage3_fade`)
+#: the envelope outside the tip) the correction fades out linearly over this much of
+#: ``K_III - 1`` (:func:`stage3_fade`). Chosen with the session's first form (a stiffening and
+#: a constant delay), whose per-run delay fell to about 0 at ``K_III`` 1.02-1.045 (6 high-N
+#: runs) and scattered on both sides of 0 beyond 1.06 (dense and soft runs); with this form the
+#: per-run effective delay at 1.02-1.045 (5 high-N runs) is -1.2 to +1.1 nm, ``L`` 1.7-11 nm:
+#: not resolved there
 STAGE3_FADE = 0.1
 
 
 def stage3_fade(k3: float) -> float:
     """The share of the Stage III correction (:data:`STAGE3_DELAY`) kept at the wall's
-    ``K_III``: 1 at ``K_III = 1``, falling linearly
-    to 0 at ``1 + STAGE3_FADE``."""
+    ``K_III``: 1 at ``K_III = 1``, falling linearly to 0 at ``1 + STAGE3_FADE``."""
     return min(max(1.0 - (float(k3) - 1.0) / STAGE3_FADE, 0.0), 1.0)
 
 

@@ -241,11 +241,11 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
         # the contact's error is the fit's dx prior), carried by t_c and N: left out, Milli-Q's
         # N errors were 1.24x too small (pull std over 39 high-N curves, session 11)
         systematic["double_layer_scale"] = float(fit1.sigma_c_stderr_fit / abs(fit1.sigma_c))
-    for n, v in (held.items() if HELD_SIGMA_LN else ()):
+    if HELD_SIGMA_LN:
         # no Stage III: p and E_e held at Table 1's values, their uncertainty carried by t_c
         # and N (the envelope's share of Stage II and the capsule's thinning depend on them)
-        systematic[n] = {"sigma_ln": HELD_SIGMA_LN, "at": v}
-    kw23 = dict(noise=noise, fix=fix, priors=priors or None,
+        systematic.update({n: {"sigma_ln": HELD_SIGMA_LN, "at": v} for n, v in held.items()})
+    kw23 = dict(noise=noise, fix=fix, priors=priors or None, profile=bool(st.stage23_profile),
                 seed=st.seed if st.seed is not None else 0, double_layer=dl,
                 double_layer_level=F_dl0, other_params={"R": R}, hertz=hertz,
                 model_rel_error=MODEL_REL_ERROR, systematic=systematic,
@@ -256,12 +256,11 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
         if nuisance_dl:
             # the search without the nuisance, then the nuisance freed from its optimum: a
             # continuation, so that a term the data barely tell does not reroute the search
-            res = fit_stage23(d, f, model, starts=st.stage23_starts,
-                              profile=bool(st.stage23_profile), **kw23)
+            res = fit_stage23(d, f, model, starts=st.stage23_starts, **kw23)
             if res.parameters["t_c"].status == "fitted":
                 start = {**res.best, "A_dl": dl_free["prior"][0]}
                 res = fit_stage23(d, f, model, starts=1, initial=start, double_layer_free=dl_free,
-                                  profile=bool(st.stage23_profile), **kw23)
+                                  **kw23)
             else:    # t_c not told by Stage II: neither is a pN under the contact; not fitted
                 res.models["gel"][DL_UNDER_CONTACT] = {"fitted": False, "reason": (
                     "t_c is not determined by Stage II (" + str(res.parameters["t_c"].reason)
@@ -269,8 +268,7 @@ def run(*, curve, settings, stages, xr, F, noise, R_t, half_angle, fit1, contact
         else:
             # the joint double layer trades with a thick capsule: one start more (session 12)
             res = fit_stage23(d, f, model, starts=st.stage23_starts + (
-                JOINT_DL_EXTRA_STARTS if dl_free else 0), double_layer_free=dl_free,
-                profile=bool(st.stage23_profile), **kw23)
+                JOINT_DL_EXTRA_STARTS if dl_free else 0), double_layer_free=dl_free, **kw23)
     except AfmcellError as err:
         return (_all_nd(f"the Stage II/III fit failed: {err}"), *empty)
     if st.refine == "fe" and res.parameters["t_c"].value is not None:
@@ -485,7 +483,7 @@ def _bounds(params, best, priors, fix, model, contact_measured: bool = True):
     for a, b in (("p", "E_e"), ("E_e", "p")):
         if a in hit and out[b].status == "fitted":
             out[b] = _nd(b, f"fitted jointly with {a}, which it compensates: {hit[a]}")
-    if "t_c" in hit and "N" not in fix and out["N"].status == "fitted":
+    if "t_c" in hit and out["N"].status == "fitted":
         # the capsule's force scales with N at a given t_c: with t_c pinned at a bound, N
         # is what the pin leaves it (session 12: t_c at 50 nm, N 8.6e24 against 9.5e22)
         out["N"] = _nd("N", f"fitted jointly with t_c, which lies at the bound of the fit box "

@@ -339,11 +339,14 @@ class CellModel:
         beyond = lF > lF_c
         # compacted: no more depth but the capsule's yield STAGE3_DELAY, fading over
         # STAGE3_DECAY of the envelope's deflection beyond the compaction
-        lead = -np.expm1(np.minimum(lF_c - lF, 0.0))              # 1 - F_c/F beyond F_c
-        if delay and self.stage3_decay:
-            w3c = math.exp(_loglog_at(lF_c, l3, lgb)) if l3[0] < lF_c < l3[-1] else 0.0
-            lead = lead * np.exp(-np.maximum(w3 - w3c, 0.0) / self.stage3_decay)
-        d_cap = np.where(beyond, dmax + delay * lead, d_cap)
+        extra = 0.0
+        if delay:                           # delay (1 - F_c/F), fading over STAGE3_DECAY
+            lead = -np.expm1(np.minimum(lF_c - lF, 0.0))
+            if self.stage3_decay:
+                w3c = math.exp(_loglog_at(lF_c, l3, lgb)) if l3[0] < lF_c < l3[-1] else 0.0
+                lead = lead * np.exp(-np.maximum(w3 - w3c, 0.0) / self.stage3_decay)
+            extra = delay * lead
+        d_cap = np.where(beyond, dmax + extra, d_cap)
         return lF, d_env, d_cap, np.where(beyond, w3, w2)   # the last: where w is read
 
     def __call__(self, params: Mapping, depth) -> np.ndarray:

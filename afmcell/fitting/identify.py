@@ -147,11 +147,12 @@ def marginal_covariance(J, resid_q, qv, free, systematic):
     names = list(systematic)
     base = dict(zip(free, qv))
     h = 1e-3
-    cols, sigmas = [], []
+    cols, sigmas, held = [], [], {}
     for n in names:
         spec = systematic[n]
         if isinstance(spec, Mapping):          # a held physical parameter, in its logarithm
-            cols.append(extra_derivative(resid_q, base, n, float(spec["at"]), h, log=True))
+            held[n] = {"held_at": float(spec["at"]), "scale": "ln"}
+            cols.append(extra_derivative(resid_q, base, n, held[n]["held_at"], h, log=True))
             sigmas.append(float(spec["sigma_ln"]))
         else:                                  # a relative scale at 1, or a tilt at 0
             cols.append(extra_derivative(resid_q, base, n, 0.0 if n.endswith("_tilt")
@@ -165,11 +166,9 @@ def marginal_covariance(J, resid_q, qv, free, systematic):
         Ja[J.shape[0] + j, k + j] = 1.0 / sigmas[j]
     cov = covariance_from_jacobian(Ja)
     report = {n: {"prior_sigma": sigmas[j],
-                  "posterior_sigma": float(math.sqrt(max(cov[k + j, k + j], 0.0)))}
+                  "posterior_sigma": float(math.sqrt(max(cov[k + j, k + j], 0.0))),
+                  **held.get(n, {})}
               for j, n in enumerate(names)}
-    for n in names:
-        if isinstance(systematic[n], Mapping):
-            report[n].update(held_at=float(systematic[n]["at"]), scale="ln")
     return cov[:k, :k], report
 
 

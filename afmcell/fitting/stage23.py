@@ -345,9 +345,8 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     logs = [n for n in free if coords[n].scale == "log"]
     # profile likelihoods (in q, reported physically)
     profiles, prof_out = {}, {}
-    nuisance = NUISANCE
-    to_profile = ([n for n in free if n not in nuisance] if profile is True
-                  else [n for n in (profile or ()) if n in free and n not in nuisance])
+    to_profile = ([n for n in free if n not in NUISANCE] if profile is True
+                  else [n for n in (profile or ()) if n in free and n not in NUISANCE])
     if to_profile:
         for n in to_profile:
             pi = profile_interval(mini, n, result=res, threshold=scale, max_steps=12,
@@ -403,7 +402,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         for key in list(combos):
             combos[key] += (f", Stage III stiffness k = {k3['value']:.4g} "
                             f"+- {k3['stderr']:.2g} N/m")
-    phys_i = [i for i, n in enumerate(free) if n not in nuisance]
+    phys_i = [i for i, n in enumerate(free) if n not in NUISANCE]
     verdicts = identify.assess([free[i] for i in phys_i], list(t_best[phys_i]),
                                list(se_t[phys_i]), cov_t[np.ix_(phys_i, phys_i)], log=logs,
                                corr_threshold=corr_threshold, rel_stderr_max=rel_stderr_max,

@@ -109,29 +109,43 @@ def _stage3_against_fe(path, stage3):
 
 
 def test_stage3_correction_holds_on_the_held_out_high_n_runs():
-    """cell_model.STAGE3_DELAY / STAGE3_DECAY were measured on the 50 box-1 runs alone
-    (session 12). On the 26 high-N runs, held out: the Stage III slope's deficit against the
-    full FE, -1.40 % (median) without the correction, is within 0.8 % with it (measured
-    -0.63 %), and the median over runs of the worst Stage III point falls (7.1 -> 3.6 %)."""
+    """cell_model.STAGE3_DELAY / STAGE3_DECAY and the decay's law were fitted on the 50 box-1
+    runs alone (session 13). On the 26 high-N runs, held out: the Stage III slope's deficit
+    against the full FE, -1.40 % (median) without the correction, is within 1.1 % with it
+    (measured -0.90 %; -0.63 % with session 12's constant decay), and the median over runs of
+    the worst Stage III point falls to a third (7.1 -> 1.8 %; 3.6 % in session 12)."""
     s0, w0 = _stage3_against_fe(HIGH_N_RUNS, (0.0, 0.0))
     s1, w1 = _stage3_against_fe(HIGH_N_RUNS, None)
     assert len(s1) == 26
     assert np.median(s0) < -0.012                       # the deficit is there without it
-    assert abs(np.median(s1)) < 0.008, np.median(s1)
-    assert np.median(w1) < 0.6 * np.median(w0), (np.median(w0), np.median(w1))
+    assert abs(np.median(s1)) < 0.011, np.median(s1)
+    assert np.median(w1) < 0.35 * np.median(w0), (np.median(w0), np.median(w1))
 
 
-def test_stage3_fade_and_the_plain_series():
+def test_stage3_correction_holds_on_the_sample_runs():
+    """The 40 sample-curve runs (the paper's two cells, sample_curves/fe_runs.npz), held out:
+    the median run's worst Stage III point 11.0 % without the correction, 1.5 % with it
+    (2.0 % in session 12); the worst of all 2.8 % (3.8 %); 3 runs of 40 with a point beyond
+    2 % (21)."""
+    _, w0 = _stage3_against_fe(SAMPLE_CURVES / "fe_runs.npz", (0.0, 0.0))
+    _, w1 = _stage3_against_fe(SAMPLE_CURVES / "fe_runs.npz", None)
+    assert len(w1) == 40 and np.median(w0) > 0.08
+    assert np.median(w1) < 0.018 and w1.max() < 0.03, (np.median(w1), w1.max())
+    assert (w1 > 0.02).sum() <= 4
+
+
+def test_stage3_decay_and_the_plain_series():
     """The correction: beyond the capsule's compaction the model's force comes later (the
     compacted capsule's yield, up to STAGE3_DELAY) and rejoins the uncorrected one a few
-    STAGE3_DECAY deeper; Stage II is untouched. It fades out linearly as the plate model's
-    K_III stiffens the wall, and the plain series (coupling=False) does not carry it."""
-    from afmcell.fitting.cell_model import (CellModel, STAGE3_DECAY, STAGE3_DELAY,
-                                            STAGE3_FADE, stage3_fade)
+    decay lengths deeper; Stage II is untouched. The decay length grows as t_c^0.41 and
+    shrinks by e for every STAGE3_DECAY_K3 of K_III - 1: on a dense capsule's wall the
+    correction is gone. The plain series (coupling=False) does not carry it."""
+    from afmcell.fitting.cell_model import (CellModel, STAGE3_DECAY, STAGE3_DECAY_K3,
+                                            STAGE3_DELAY, stage3_decay)
     from afmcell.params import medium
-    assert stage3_fade(1.0) == 1.0 and stage3_fade(1.0 + STAGE3_FADE) == 0.0
-    assert stage3_fade(1.0 + 0.5 * STAGE3_FADE) == pytest.approx(0.5)
-    assert stage3_fade(3.0) == 0.0
+    assert stage3_decay(200e-9, 1.0) == pytest.approx(STAGE3_DECAY, rel=1e-12)
+    assert stage3_decay(400e-9, 1.0) / STAGE3_DECAY == pytest.approx(2 ** 0.41, rel=1e-12)
+    assert stage3_decay(200e-9, 1 + STAGE3_DECAY_K3) == pytest.approx(STAGE3_DECAY / math.e)
     cell = {"t_c": 200e-9, "N": 2e23, "p": 1e5, "E_e": 1e8, "R": 350e-9}
     d = np.linspace(1e-9, 300e-9, 600)
     kw = dict(c0=medium("cacl2").c0, R_t=20e-9, half_angle=math.radians(15))
@@ -143,6 +157,10 @@ def test_stage3_fade_and_the_plain_series():
     deep = d > d[i3] + 8 * STAGE3_DECAY
     assert deep.sum() > 10 and np.max(np.abs(on[deep] / off[deep] - 1)) < 0.002
     assert np.allclose(on[: i3 - 40], off[: i3 - 40], rtol=1e-12)     # Stage II untouched
+    dense = dict(cell, N=3e25)                           # K_III 1.087: L 10 fm
+    assert CellModel(**kw).wall(dense)["K_III"] > 1.08
+    assert np.allclose(CellModel(**kw)(dense, d), CellModel(stage3=(0.0, 0.0), **kw)(dense, d),
+                       rtol=1e-9)
     plain = dict(kw, coupling=False)
     assert np.allclose(CellModel(**plain)(cell, d),
                        CellModel(stage3=(0.0, 0.0), **plain)(cell, d), rtol=1e-12)

@@ -37,9 +37,10 @@ The coupling fits no constant; ``coupling=False`` gives the plain series (``K_II
 no Stage III correction).
 
 **Stage III under the compacted capsule** (measured, :data:`STAGE3_DELAY`): in the full FE the
-compacted capsule under the tip yields a further 0.70 nm, fading over 7.4 nm of the envelope's
-deflection; the composition carries it (``stage3=(0, 0)`` leaves it out), faded out where
-``K_III`` itself stiffens the wall (:func:`stage3_fade`).
+compacted capsule under the tip yields a further 0.67 nm, fading over ``L`` of the envelope's
+deflection, ``L`` 8.5 nm at ``t_c`` = 200 nm, growing as ``t_c^0.41`` and shrinking fast where
+``K_III`` stiffens the wall (:func:`stage3_decay`); the composition carries it
+(``stage3=(0, 0)`` leaves it out).
 """
 
 from __future__ import annotations
@@ -83,31 +84,30 @@ CAPSULE_SCALE_ERROR = 0.011
 CAPSULE_TILT_ERROR = 0.020
 CAPSULE_FORWARD = "fe-capsule-t1"
 #: the full FE's Stage III against the composition's, beyond the capsule's compaction
-#: (docs/inversion.md, "Stage III under the compacted capsule", session 12): the compacted
-#: capsule under the tip yields a little more, ``delta``, which fades as the envelope deflects,
-#: over ``L``: the compacted capsule takes ``delta (1 - F_c/F) exp(-(w - w_c)/L)`` more depth
-#: (``w`` the envelope's deflection, ``w_c`` at the compaction). Fitted per run (relative least
-#: squares from the II -> III onset + 1 nm, with a stiffening ``(1 + a)`` of the wall's
-#: increments as a third parameter) on the 50 stored box-1 runs (tests/data/fe_box_runs.npz):
-#: median ``a`` 0.01 % (sd 0.21 %: left out), ``delta`` 0.70 nm (sd 0.14 nm), ``L`` 7.4 nm
-#: (quartiles 5.4-8.8 nm). The bare-envelope FE is matched by the composition to 0.03 % in
-#: slope (session 11): this is the capsule, not the envelope. Held out, the 26 high-N runs
-#: (their own medians: 0.76 nm, 4.2 nm) and the dense and soft sets: docs/inversion.md
-STAGE3_DELAY, STAGE3_DECAY = 0.70e-9, 7.4e-9
-#: where the plate model stiffens the wall itself (``K_III > 1``: a dense capsule bends with
-#: the envelope outside the tip) the correction fades out linearly over this much of
-#: ``K_III - 1`` (:func:`stage3_fade`). Chosen with the session's first form (a stiffening and
-#: a constant delay), whose per-run delay fell to about 0 at ``K_III`` 1.02-1.045 (6 high-N
-#: runs) and scattered on both sides of 0 beyond 1.06 (dense and soft runs); with this form the
-#: per-run effective delay at 1.02-1.045 (5 high-N runs) is -1.2 to +1.1 nm, ``L`` 1.7-11 nm:
-#: not resolved there
-STAGE3_FADE = 0.1
+#: (docs/inversion.md, "Stage III under the compacted capsule", sessions 12 and 13): the
+#: compacted capsule under the tip yields a little more, ``delta``, which fades as the envelope
+#: deflects, over ``L``: the compacted capsule takes ``delta (1 - F_c/F) exp(-(w - w_c)/L)``
+#: more depth (``w`` the envelope's deflection, ``w_c`` at the compaction), with
+#: ``L = STAGE3_DECAY (t_c/200 nm)^STAGE3_DECAY_TC exp(-(K_III - 1)/STAGE3_DECAY_K3)``
+#: (:func:`stage3_decay`). Per run (session 12: ``delta`` and ``L`` fitted to each of the
+#: 131 stored full FE runs) ``delta`` is 0.72 nm (sd 0.13 nm) and ``ln L`` scatters by 0.43;
+#: ``L`` correlates with ``K_III - 1`` (the capsule bending with the wall outside the tip) and
+#: ``t_c``, which take that scatter to 0.28 (nothing else in the run's parameters, ``N``,
+#: the strain, ``E_e``, ``R``, ``p``, the gel's ``E_c``, lowers it further). The four constants
+#: are one relative least-squares fit over the 50 box-1 runs (tests/data/fe_box_runs.npz, from
+#: the II -> III onset + 1 nm); the sample-curve, high-N, soft and dense runs are held out.
+#: The bare-envelope FE is matched by the composition to 0.03 % in slope (session 11): this
+#: is the capsule, not the envelope.
+STAGE3_DELAY, STAGE3_DECAY = 0.67e-9, 8.5e-9
+STAGE3_DECAY_TC, STAGE3_DECAY_K3 = 0.41, 0.0064
+STAGE3_TC_REF = 200e-9
 
 
-def stage3_fade(k3: float) -> float:
-    """The share of the Stage III correction (:data:`STAGE3_DELAY`) kept at the wall's
-    ``K_III``: 1 at ``K_III = 1``, falling linearly to 0 at ``1 + STAGE3_FADE``."""
-    return min(max(1.0 - (float(k3) - 1.0) / STAGE3_FADE, 0.0), 1.0)
+def stage3_decay(t_c: float, k3: float, decay: float = STAGE3_DECAY) -> float:
+    """``L`` [m] of the Stage III correction (:data:`STAGE3_DELAY`) for a capsule ``t_c`` [m]
+    on a wall of ``K_III`` (``decay``: ``L`` at ``t_c`` = 200 nm and ``K_III`` = 1)."""
+    return decay * (float(t_c) / STAGE3_TC_REF) ** STAGE3_DECAY_TC * math.exp(
+        -(float(k3) - 1.0) / STAGE3_DECAY_K3)
 
 
 #: the parameters the capsule table is read at (CapsuleFilmReduction.reduce)
@@ -161,9 +161,10 @@ class CellModel:
     capsule table scales exactly with ``R_t/t_c``, the envelope table is for Table 1's tip
     (recorded in :meth:`describe`). ``coupling``: the envelope's share stiffened by the
     capsule bonded on it (``K_II``, ``K_III``, module docstring; measured against the stored
-    full FE runs in docs/highn_coupling.md), else the plain series. ``stage3``: ``(delta, L)``
-    of the Stage III correction, default :data:`STAGE3_DELAY`, :data:`STAGE3_DECAY`
-    (``(0, 0)``: none).
+    full FE runs in docs/highn_coupling.md), else the plain series. ``stage3``: ``(delta, L0)``
+    of the Stage III correction (``L0``: ``L`` at ``t_c`` = 200 nm, ``K_III`` = 1,
+    :func:`stage3_decay`), default :data:`STAGE3_DELAY`, :data:`STAGE3_DECAY` (``(0, 0)``:
+    none).
     """
 
     def __init__(self, envelope=None, capsule=None, *, c0: float, R_t: float,
@@ -173,7 +174,7 @@ class CellModel:
         self.capsule = capsule if capsule is not None else load_capsule_table()
         self.c0, self.R_t, self.half_angle, self.n = float(c0), float(R_t), float(half_angle), n
         self.coupling = bool(coupling)
-        # (delta, L) of the Stage III correction (STAGE3_DELAY, STAGE3_DECAY)
+        # (delta, L0) of the Stage III correction (STAGE3_DELAY, STAGE3_DECAY)
         self.stage3_delay, self.stage3_decay = (STAGE3_DELAY, STAGE3_DECAY) \
             if stage3 is None else (float(stage3[0]), float(stage3[1]))
         self.base = dict(self.capsule.base_params)
@@ -312,7 +313,7 @@ class CellModel:
         dc, Fc, dmax = self.capsule_curve(p)
         w = self.wall(p, dmax)
         k2, k3 = w["K_II"], w["K_III"]
-        delay = (stage3_fade(k3) if self.coupling else 0.0) * self.stage3_delay
+        delay = self.stage3_delay if self.coupling else 0.0
         # the envelope on a grid to twice the depth: the compacted stage's increments start
         # from the envelope's deflection at F_c under K_III (beyond: the grid is widened)
         g = (2.0 * dtop if self.coupling else dtop) * self._g_unit
@@ -337,15 +338,14 @@ class CellModel:
         d_env = w2 + w3 - np.exp(_loglog_asc(lFm, l3, lgb))
         d_cap = np.exp(_loglog_asc(lF, lfc, ldc))
         beyond = lF > lF_c
-        # compacted: no more depth but the capsule's yield STAGE3_DELAY, fading over
-        # STAGE3_DECAY of the envelope's deflection beyond the compaction
+        # compacted: no more depth but the capsule's yield STAGE3_DELAY (1 - F_c/F), fading
+        # over L (stage3_decay) of the envelope's deflection beyond the compaction
         extra = 0.0
-        if delay:                           # delay (1 - F_c/F), fading over STAGE3_DECAY
-            lead = -np.expm1(np.minimum(lF_c - lF, 0.0))
-            if self.stage3_decay:
-                w3c = math.exp(_loglog_at(lF_c, l3, lgb)) if l3[0] < lF_c < l3[-1] else 0.0
-                lead = lead * np.exp(-np.maximum(w3 - w3c, 0.0) / self.stage3_decay)
-            extra = delay * lead
+        decay = stage3_decay(p["t_c"], k3, self.stage3_decay) if delay else 0.0
+        if delay and decay > 1e-15:   # (L below 1e-15 m from K_III - 1 of about 0.1: none)
+            w3c = math.exp(_loglog_at(lF_c, l3, lgb)) if l3[0] < lF_c < l3[-1] else 0.0
+            extra = delay * -np.expm1(np.minimum(lF_c - lF, 0.0)) * np.exp(
+                -np.maximum(w3 - w3c, 0.0) / decay)
         d_cap = np.where(beyond, dmax + extra, d_cap)
         return lF, d_env, d_cap, np.where(beyond, w3, w2)   # the last: where w is read
 
@@ -389,8 +389,9 @@ class CellModel:
                                 "share stiffened by the capsule bonded on it (K_II, K_III: "
                                 "two-layer plate, Vella's sphere)" if self.coupling else
                                 "series: d = d_capsule(F) + d_envelope(F)"),
-                "stage3": {"delay": self.stage3_delay, "decay": self.stage3_decay,
-                           "unit": "m", "fade_K_III": STAGE3_FADE, "applied": self.coupling},
+                "stage3": {"delay": self.stage3_delay, "decay_at_200nm": self.stage3_decay,
+                           "unit": "m", "decay_t_c_exponent": STAGE3_DECAY_TC,
+                           "decay_K_III_scale": STAGE3_DECAY_K3, "applied": self.coupling},
                 "c0": self.c0, "R_t": self.R_t, "half_angle": self.half_angle}
 
 

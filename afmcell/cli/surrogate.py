@@ -1,4 +1,5 @@
-"""``afmcell surrogate build|check``: tabulate a forward model, measure the table's error."""
+"""``afmcell surrogate build|check|check-cell``: tabulate a forward model, measure the table's
+error; measure the fit's cell model against fresh full FE runs."""
 
 from __future__ import annotations
 
@@ -196,3 +197,55 @@ def check(table, n_points, seed, method, tolerance, workers, scheduler, envelope
                    f"{'within' if ok else 'EXCEEDS'} {100 * tolerance:g} %")
     if strict and not ok:
         raise AfmcellError(f"surrogate error exceeds {100 * tolerance:g} % in at least one stage")
+
+
+@surrogate.command("check-cell")
+@click.option("-n", "n", type=click.IntRange(1, 1000), default=12, show_default=True,
+              help="held-out cells per bath (one full FE run each, ~15 s on one core)")
+@click.option("--seed", type=int, default=13, show_default=True,
+              help="draws the cells (the stored run sets are seed 1 of the recovery box, 2 "
+              "high-n, 3 dense-n26, 4 dense, 11 soft: not held out)")
+@click.option("--box-name", "box", type=click.Choice(["recovery", "high-n", "dense",
+                                                      "dense-n26", "soft"]),
+              default="recovery", show_default=True, help="the box the cells are drawn from "
+              "(as `afmcell generate --box-name`)")
+@click.option("--workers", type=click.IntRange(1, 256), default=1, show_default=True)
+@click.option("--runs-out", type=click.Path(dir_okay=False), default=None,
+              help="keep the FE runs in this .npz (`afmcell bench surrogate` reads it)")
+@click.option("--from-runs", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="read the FE runs from such a file instead of running the FE")
+@click.option("--tolerance", type=float, default=0.02, show_default=True,
+              help="worst relative force error a stage may have")
+@click.option("--strict", is_flag=True, help="exit 1 when a stage exceeds --tolerance")
+@click.option("--json", "as_json", is_flag=True, help="print only JSON on stdout")
+def check_cell(n, seed, box, workers, runs_out, from_runs, tolerance, strict, as_json):
+    """The fit's cell model (the shipped capsule and envelope tables in series, with the wall
+    coupling and the Stage III correction) against fresh full FE runs at random held-out
+    cells: per stage the median and worst relative force error (Stage II where the force
+    exceeds 1 pN, up to 3 nm before the FE's II -> III onset; Stage III from 3 nm after it),
+    the onset's shift and the time per 300-point curve."""
+    from ..errors import AfmcellError
+    from ..fitting.surrogate_bench import check_cell_model, format_rows
+    if from_runs is None:
+        click.echo(f"check-cell: {2 * n} full FE runs ({box} box, seed {seed}, {workers} "
+                   "workers)...", err=True)
+    res = check_cell_model(n, seed, box=box, workers=workers, runs_file=runs_out,
+                           from_runs=from_runs, tolerance=tolerance)
+    if as_json:
+        echo_json(res)
+    else:
+        click.echo(f"cell model vs full FE: {res['n_runs']} runs of the {box} box (seed {seed}; "
+                   f"{len(res['failed_runs'])} FE failures); {res['note']}")
+        click.echo(format_rows(res["rows"]))
+        r0 = res["rows"][0] if res["rows"] else {}
+        if r0.get("onset_shift_median_m") is not None:
+            click.echo(f"II -> III onset: median shift {1e9 * r0['onset_shift_median_m']:+.2f} "
+                       f"nm, worst {1e9 * r0['onset_shift_worst_m']:.2f} nm")
+        if res["skipped"]:
+            click.echo(f"{len(res['skipped'])} runs outside the tables: "
+                       + "; ".join(s["run"] for s in res["skipped"]))
+        click.echo(("within" if res["passes"] else "EXCEEDS") + f" {100 * tolerance:g} % "
+                   "(the worst point of every stage)")
+    if strict and not res["passes"]:
+        raise AfmcellError(f"cell model error exceeds {100 * tolerance:g} % in at least one "
+                           "stage")

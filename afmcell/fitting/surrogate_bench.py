@@ -6,19 +6,21 @@ capsule-on-envelope FE runs (``afmcell generate --forward fe --box``: ``fe_runs.
 ladder of settings (interpolation ``linear`` / ``cubic``, composition grid ``n``), and reports
 per setting and stage the median and worst over runs of each run's median / worst relative
 force error (:func:`~afmcell.fitting.cell_model.composition_errors`) beside the time per
-300-point curve.
+300-point curve. :func:`check_cell_model` runs the same measures on fresh full FE runs at
+random held-out cells (``afmcell surrogate check-cell``).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from typing import Mapping
 
 import numpy as np
 
 from .cell_model import (CellModel, composition_errors, load_capsule_table,
                          load_envelope_table, run_params)
-from .synth_fe import load_runs
+from .synth_fe import BOXES, _box, _cells, fe_runs, load_runs
 
 LADDER = (("linear", 100), ("linear", 200), ("cubic", 200), ("cubic", 400), ("cubic", 800))
 
@@ -33,9 +35,11 @@ def _time_per_curve(model, cell, spec, n_points=300, repeats=20) -> float:
     return (time.perf_counter() - t0) / repeats
 
 
-def bench_cell_model(runs_path, ladder=LADDER) -> dict:
-    """Rows ``{method, n, stage, median, worst, time_per_curve_s, n_runs}`` and per-run detail."""
-    stored = load_runs(runs_path)
+def bench_cell_model(runs, ladder=LADDER) -> dict:
+    """Rows ``{method, n, stage, median, worst, time_per_curve_s, n_runs}`` and per-run detail
+    (``runs``: an ``fe_runs.npz`` path or what :func:`~afmcell.fitting.synth_fe.load_runs`
+    gives)."""
+    stored = runs if isinstance(runs, Mapping) else load_runs(runs)
     runs = [(k, cell, run) for k, (cell, run) in sorted(stored.items())
             if not isinstance(run, str)]
     failed = [k for k, (cell, run) in stored.items() if isinstance(run, str)]
@@ -74,6 +78,47 @@ def bench_cell_model(runs_path, ladder=LADDER) -> dict:
                          "onset_shift_worst_m": float(np.max(np.abs(onset))) if onset else None})
     return {"rows": rows, "detail": detail, "failed_runs": failed,
             "skipped": skipped, "n_runs": len(runs)}
+
+
+#: the stored run sets (tests/data) by box and seed: the cell model's measured constants were
+#: fitted on the recovery box's (cell_model.STAGE3_*, THIN_*) and checked or chosen on the
+#: others (docs/inversion.md), so a check at these seeds is not held out
+STORED_SETS = {("recovery", 1): "tests/data/fe_box_runs.npz",
+               ("high-n", 2): "tests/data/fe_box_runs_highN.npz",
+               ("dense-n26", 3): "tests/data/fe_box_runs_n26.npz",
+               ("dense", 4): "tests/data/fe_box_runs_n25_27.npz",
+               ("soft", 11): "tests/data/fe_box_runs_soft.npz"}
+SHIPPED = ("cubic", 400)
+
+
+def check_cell_model(n: int, seed: int, *, box: str = "recovery",
+                     conditions=("milliq", "cacl2"), workers: int = 1, runs_file=None,
+                     from_runs=None, mesh: str = "coarse", solver: str = "scipy",
+                     tolerance: float = 0.02) -> dict:
+    """The fit's cell model (:class:`~afmcell.fitting.cell_model.CellModel`, the shipped
+    tables, cubic, ``n`` = 400) against fresh full FE runs of ``n`` cells per bath drawn at
+    random from the box ``box`` (a name of :data:`~afmcell.fitting.synth_fe.BOXES`) with
+    ``seed``, as ``afmcell generate --forward fe --box-name BOX -n N --seed SEED`` draws them:
+    :func:`bench_cell_model`'s rows (per stage the median over runs of each run's median and
+    worst relative force error, the worst of all) and ``passes``: every stage's worst within
+    ``tolerance``. ``runs_file`` keeps the FE runs (``afmcell bench surrogate`` reads them);
+    ``from_runs`` reads them from such a file instead of running the FE."""
+    if box not in BOXES:
+        raise ValueError(f"box {box!r}: one of {', '.join(BOXES)}")
+    cells = _cells(conditions, int(n), int(seed), _box(box))
+    runs = fe_runs(cells, mesh=mesh, solver=solver, workers=workers, box=True,
+                   runs_file=runs_file, from_runs=from_runs)
+    res = bench_cell_model({(c, i): (cell, run) for (c, i, cell), run in zip(cells, runs)},
+                           ladder=(SHIPPED,))
+    worst = {r["stage"]: r["worst"] for r in res["rows"]}
+    calib = STORED_SETS.get((box, int(seed)))
+    return {**res, "box": box, "seed": int(seed), "n_per_bath": int(n), "mesh": mesh,
+            "tolerance": float(tolerance), "worst_by_stage": worst,
+            "passes": bool(worst) and all(w <= tolerance for w in worst.values()),
+            "held_out": calib is None,
+            "note": (f"not held out: the cells of a stored run set ({calib}), on which the cell "
+                     "model's measured constants were fitted or chosen" if calib else
+                     "held out: fresh cells, not a stored run set's")}
 
 
 def format_rows(rows) -> str:

@@ -243,6 +243,35 @@ def load_runs(path) -> dict:
     return out
 
 
+def fe_runs(cells, *, mesh="coarse", solver: str = "scipy", workers: int = 1,
+            box: bool = True, runs_file=None, from_runs=None) -> list:
+    """The full FE run of each drawn cell (``cells`` from :func:`_cells`: ``(condition, index,
+    cell)``), Table 1's tip; a failed run is its reason (a string) with ``box``, else an error.
+    ``runs_file``: saved there (:func:`save_runs`); ``from_runs``: read from such a file instead
+    (the cells must be the stored ones: same seed, conditions and box)."""
+    R_t, half_angle = 20e-9, math.radians(15.0)
+    if from_runs is not None:
+        stored = load_runs(from_runs)
+        runs = []
+        for c, i, cell in cells:
+            if (c, i) not in stored or stored[(c, i)][0] != cell:
+                raise ParameterError(f"{from_runs}: no stored FE run for {c}_{i:03d} with "
+                                     "this seed and mode")
+            runs.append(stored[(c, i)][1])
+        return runs
+    specs = [_spec(synth.CONDITIONS[c], cell, R_t, half_angle, mesh, solver)
+             for c, _, cell in cells]
+    runner = run_fe_or_reason if box else run_fe
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers, initializer=single_threaded) as pool:
+            runs = list(pool.map(runner, specs))
+    else:
+        runs = [runner(s) for s in specs]
+    if runs_file:                     # the FE runs, kept before anything else is done
+        save_runs(runs_file, cells, runs)
+    return runs
+
+
 def generate_fe(out_dir, *, n: int = 20, seed: int = 0, conditions=("milliq", "cacl2"),
                 mesh="coarse", solver: str = "scipy", workers: int = 1, progress=None,
                 box=False, runs_file=None, from_runs=None, noise_seed: int | None = None,
@@ -260,29 +289,11 @@ def generate_fe(out_dir, *, n: int = 20, seed: int = 0, conditions=("milliq", "c
     this seed instead of ``seed``, which still draws the cells and so their FE runs: a new noisy
     copy of the same FE-made cells (interval-coverage studies on stored runs); the truth
     records both seeds. ``noise_seed = seed`` writes the same files as ``None``."""
-    R_t, half_angle = 20e-9, math.radians(15.0)
     if box:
         box = _box(box)
     cells = _cells(conditions, n, seed, box)
-    if from_runs is not None:
-        stored = load_runs(from_runs)
-        runs = []
-        for c, i, cell in cells:
-            if (c, i) not in stored or stored[(c, i)][0] != cell:
-                raise ParameterError(f"{from_runs}: no stored FE run for {c}_{i:03d} with "
-                                     "this seed and mode")
-            runs.append(stored[(c, i)][1])
-    else:
-        specs = [_spec(synth.CONDITIONS[c], cell, R_t, half_angle, mesh, solver)
-                 for c, _, cell in cells]
-        runner = run_fe_or_reason if box else run_fe
-        if workers > 1:
-            with ProcessPoolExecutor(max_workers=workers, initializer=single_threaded) as pool:
-                runs = list(pool.map(runner, specs))
-        else:
-            runs = [runner(s) for s in specs]
-        if runs_file:                     # the FE runs, kept before any curve is written
-            save_runs(runs_file, cells, runs)
+    runs = fe_runs(cells, mesh=mesh, solver=solver, workers=workers, box=bool(box),
+                   runs_file=runs_file, from_runs=from_runs)
     by_key = {(c, i): (cell, run) for (c, i, cell), run in zip(cells, runs)}
     failed = {k: v[1] for k, v in by_key.items() if isinstance(v[1], str)}
 

@@ -1,0 +1,63 @@
+"""`afmcell surrogate check-cell`: the fit's cell model against full FE runs of drawn cells
+(fitting.surrogate_bench.check_cell_model)."""
+import json
+from pathlib import Path
+
+import pytest
+
+from afmcell.cli import cli
+from afmcell.cli._common import run_guarded
+from afmcell.fitting.surrogate_bench import bench_cell_model, check_cell_model
+
+BOX_RUNS = Path(__file__).parent / "data" / "fe_box_runs.npz"
+KEYS = ("method", "n", "stage", "median", "median_of_worst", "worst", "n_runs",
+        "onset_shift_median_m", "onset_shift_worst_m")
+
+
+def _rows(res):
+    return [{k: r[k] for k in KEYS} for r in res["rows"]]
+
+
+def test_check_cell_draws_the_cells_generate_draws():
+    """Seed 1 of the recovery box, 25 cells per bath, are the cells of the stored box runs
+    (`afmcell generate --forward fe --box -n 25 --seed 1`): the check on them is the bench's
+    measure of those runs, and it says that they are not held out. Their worst Stage III
+    point (12.3 %, the strained box-1 cacl2_006, docs/inversion.md) fails the 2 % target."""
+    res = check_cell_model(25, 1, from_runs=BOX_RUNS)
+    assert _rows(res) == _rows(bench_cell_model(BOX_RUNS, ladder=(("cubic", 400),)))
+    assert res["n_runs"] == 50 and not res["held_out"] and "fe_box_runs.npz" in res["note"]
+    assert 0.1 < res["worst_by_stage"]["III"] < 0.15 and not res["passes"]
+    assert res["worst_by_stage"]["II"] < 0.06
+    with pytest.raises(ValueError, match="box 'nope'"):
+        check_cell_model(1, 1, box="nope")
+
+
+def test_check_cell_cli(capsys):
+    args = ["surrogate", "check-cell", "-n", "25", "--seed", "1", "--from-runs", str(BOX_RUNS)]
+    assert run_guarded(cli, args + ["--json"]) == 0
+    out = json.loads(capsys.readouterr().out)            # stdout is JSON only
+    assert out["box"] == "recovery" and out["passes"] is False and out["tolerance"] == 0.02
+    assert run_guarded(cli, args + ["--tolerance", "0.2", "--strict"]) == 0
+    text = capsys.readouterr().out
+    assert "not held out" in text and "within 20 %" in text and "| cubic | 400 | III |" in text
+    assert run_guarded(cli, args + ["--strict"]) == 1
+    err = capsys.readouterr().err
+    assert "exceeds 2 %" in err and "Traceback" not in err
+    # cells that are not the stored file's: a one-line error, not a silent mismatch
+    assert run_guarded(cli, ["surrogate", "check-cell", "-n", "3", "--seed", "5",
+                             "--from-runs", str(BOX_RUNS)]) != 0
+    err = capsys.readouterr().err
+    assert "no stored FE run for milliq_000" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_check_cell_runs_fresh_fe(tmp_path):
+    """Two fresh full FE runs (one cell per bath, seed 13, never used to fit anything): the
+    cell model's Stage III within 2 % at the median of each run (the shipped model's median
+    over the 40 sample runs is 0.33 %), and the kept runs give the same check again."""
+    runs = tmp_path / "runs.npz"
+    res = check_cell_model(1, 13, runs_file=runs)
+    assert res["held_out"] and res["n_runs"] == 2 and not res["failed_runs"]
+    iii = next(r for r in res["rows"] if r["stage"] == "III")
+    assert iii["n_runs"] == 2 and iii["median"] < 0.02, iii
+    assert _rows(check_cell_model(1, 13, from_runs=runs)) == _rows(res)

@@ -381,11 +381,12 @@ N25_27_RUNS = BOX_RUNS.with_name("fe_box_runs_n25_27.npz")
 
 
 def test_wall_validity_flags_a_stiffening_capsule_and_leaves_the_others():
-    """_stage23_fit._wall_validity: a fitted cell whose capsule stiffens the wall beyond
+    """_verdicts._wall_validity: a fitted cell whose capsule stiffens the wall beyond
     K_II_VALID reports no t_c, N, p, E_e (a fixed one stays fixed), and the stiffening is
     recorded; below it nothing changes."""
     from types import SimpleNamespace
-    from afmcell.fitting._stage23_fit import K_II_VALID, _wall_validity
+    from afmcell.fitting._validity import K_II_VALID
+    from afmcell.fitting._verdicts import _wall_validity
     from afmcell.fitting.results import ParamResult
     params = {n: ParamResult(n, 1.0, "", "fitted", stderr=0.1) for n in ("t_c", "N", "p")}
     params["E_e"] = ParamResult("E_e", 1e8, "Pa", "fixed")
@@ -410,7 +411,8 @@ def test_wall_validity_counts_the_error_of_k_ii():
     sigma 3.1), not when they are independent (0.21: 2.92) or move together (0); K_II and
     its error are recorded."""
     from types import SimpleNamespace
-    from afmcell.fitting._stage23_fit import K_II_VALID, _wall_validity
+    from afmcell.fitting._validity import K_II_VALID
+    from afmcell.fitting._verdicts import _wall_validity
     from afmcell.fitting.results import ParamResult
 
     def wall(best):
@@ -438,7 +440,8 @@ def test_strain_validity_flags_a_fit_beyond_the_validated_turgor_strain():
     E_e (a fixed one stays fixed), with the strain in the reason and in gel["turgor_strain"];
     below it nothing changes. The 6 dense Milli-Q mimics of docs/inversion.md sit at 0.30."""
     from types import SimpleNamespace
-    from afmcell.fitting._stage23_fit import S_VALID, _strain_validity
+    from afmcell.fitting._validity import S_VALID
+    from afmcell.fitting._verdicts import _strain_validity
     from afmcell.fitting.results import ParamResult
     model = SimpleNamespace(base={"t_e": 26e-9})
     params = {n: ParamResult(n, 1.0, "", "fitted", stderr=0.1) for n in ("t_c", "N", "p")}

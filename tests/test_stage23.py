@@ -351,7 +351,7 @@ def test_n_at_the_box_bound_blocks_t_c_only_without_a_measured_contact():
     analytic stand-in curve gave t_c 59 +- 4 nm for 152 nm that way); with a measured contact
     (Stage I) t_c stays fitted."""
     from types import SimpleNamespace
-    from afmcell.fitting._stage23_fit import _bounds
+    from afmcell.fitting._verdicts import _bounds
     from afmcell.fitting.results import ParamResult
     from afmcell.fitting.stage23 import DEFAULT_BOX
     best = {"t_c": 150e-9, "N": DEFAULT_BOX["N"][1], "p": 8e4, "E_e": 1.15e8}
@@ -373,7 +373,7 @@ def test_t_c_at_the_box_bound_blocks_n():
     true 9.5e22), so N is not determinable too, whether or not the contact is measured; a
     fixed t_c or one inside the box leaves N fitted."""
     from types import SimpleNamespace
-    from afmcell.fitting._stage23_fit import _bounds
+    from afmcell.fitting._verdicts import _bounds
     from afmcell.fitting.results import ParamResult
     from afmcell.fitting.stage23 import DEFAULT_BOX
     best = {"t_c": DEFAULT_BOX["t_c"][0], "N": 8.6e24, "p": 8e4, "E_e": 1.15e8}
@@ -449,7 +449,7 @@ def test_a_bound_hitter_already_not_determined_still_blocks_its_partner():
     34 kPa that way); p at its upper bound blocks E_e the same way; p at its lower bound does
     not (the turgor's part of the stiffness vanishes there and the slope fixes E_e)."""
     from types import SimpleNamespace
-    from afmcell.fitting._stage23_fit import _bounds
+    from afmcell.fitting._verdicts import _bounds
     from afmcell.fitting.results import ParamResult
     model = SimpleNamespace(base={"R": 350e-9, "t_e": 26e-9}, s_max=0.3)
 

@@ -161,6 +161,10 @@ def test_stage3_decay_and_the_plain_series():
     assert CellModel(**kw).wall(dense)["K_III"] > 1.08
     assert np.allclose(CellModel(**kw)(dense, d), CellModel(stage3=(0.0, 0.0), **kw)(dense, d),
                        rtol=1e-9)
+    from afmcell.errors import ParameterError
+    for bad in ((0.7e-9,), (0.7e-9, -1e-9), (math.nan, 8e-9)):
+        with pytest.raises(ParameterError, match="stage3"):
+            CellModel(stage3=bad, **kw)
     plain = dict(kw, coupling=False)
     assert np.allclose(CellModel(**plain)(cell, d),
                        CellModel(stage3=(0.0, 0.0), **plain)(cell, d), rtol=1e-12)

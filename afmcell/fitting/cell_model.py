@@ -175,8 +175,12 @@ class CellModel:
         self.c0, self.R_t, self.half_angle, self.n = float(c0), float(R_t), float(half_angle), n
         self.coupling = bool(coupling)
         # (delta, L0) of the Stage III correction (STAGE3_DELAY, STAGE3_DECAY)
-        self.stage3_delay, self.stage3_decay = (STAGE3_DELAY, STAGE3_DECAY) \
-            if stage3 is None else (float(stage3[0]), float(stage3[1]))
+        if stage3 is None:
+            stage3 = (STAGE3_DELAY, STAGE3_DECAY)
+        if len(stage3) != 2 or not all(math.isfinite(float(v)) for v in stage3) or \
+                float(stage3[1]) < 0:
+            raise ParameterError(f"stage3 = {tuple(stage3)!r}: (delta, L0) [m], finite, L0 >= 0")
+        self.stage3_delay, self.stage3_decay = float(stage3[0]), float(stage3[1])
         self.base = dict(self.capsule.base_params)
         for k in ("E_e", "p", "t_c"):
             self.base.pop(k, None)

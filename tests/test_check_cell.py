@@ -32,6 +32,20 @@ def test_check_cell_draws_the_cells_generate_draws():
         check_cell_model(1, 1, box="nope")
 
 
+def test_check_cell_scores_only_what_the_fit_reports():
+    """The stored dense runs (`--box-name dense -n 5 --seed 4`): the 5 whose true capsule
+    stiffens the wall beyond K_II_VALID (6.9-18) are listed, not scored (the fit reports no
+    t_c, N, p, E_e there); the 4 inside are (their Stage III 2.6 % median, docs/inversion.md);
+    the failed FE run is recorded."""
+    res = check_cell_model(5, 4, box="dense", from_runs=BOX_RUNS.with_name(
+        "fe_box_runs_n25_27.npz"))
+    beyond = {b["run"]: b["reason"] for b in res["beyond_validated"]}
+    assert len(beyond) == 5 and all(r.startswith("K_II = ") for r in beyond.values())
+    assert res["n_runs"] == 4 and len(res["failed_runs"]) == 1
+    iii = next(r for r in res["rows"] if r["stage"] == "III")
+    assert iii["n_runs"] == 4 and 0.015 < iii["median"] < 0.04
+
+
 def test_check_cell_cli(capsys):
     args = ["surrogate", "check-cell", "-n", "25", "--seed", "1", "--from-runs", str(BOX_RUNS)]
     assert run_guarded(cli, args + ["--json"]) == 0
@@ -54,10 +68,12 @@ def test_check_cell_cli(capsys):
 def test_check_cell_runs_fresh_fe(tmp_path):
     """Two fresh full FE runs (one cell per bath, seed 13, never used to fit anything): the
     cell model's Stage III within 2 % at the median of each run (the shipped model's median
-    over the 40 sample runs is 0.33 %), and the kept runs give the same check again."""
-    runs = tmp_path / "runs.npz"
-    res = check_cell_model(1, 13, runs_file=runs)
+    over the 40 sample runs is 0.33 %), progress reported per run, and the kept runs give the
+    same check again."""
+    runs, calls = tmp_path / "runs.npz", []
+    res = check_cell_model(1, 13, runs_file=runs, progress=lambda *a: calls.append(a))
     assert res["held_out"] and res["n_runs"] == 2 and not res["failed_runs"]
+    assert calls == [(1, 2), (2, 2)]
     iii = next(r for r in res["rows"] if r["stage"] == "III")
     assert iii["n_runs"] == 2 and iii["median"] < 0.02, iii
     assert _rows(check_cell_model(1, 13, from_runs=runs)) == _rows(res)

@@ -229,8 +229,12 @@ def check_cell(n, seed, box, workers, runs_out, from_runs, tolerance, strict, as
     if from_runs is None:
         click.echo(f"check-cell: {2 * n} full FE runs ({box} box, seed {seed}, {workers} "
                    "workers)...", err=True)
+    def fe_progress(done, total):
+        click.echo(f"\rcheck-cell: {done}/{total} FE runs", err=True, nl=done == total)
+
     res = check_cell_model(n, seed, box=box, workers=workers, runs_file=runs_out,
-                           from_runs=from_runs, tolerance=tolerance)
+                           from_runs=from_runs, tolerance=tolerance,
+                           progress=None if from_runs else fe_progress)
     if as_json:
         echo_json(res)
     else:
@@ -244,8 +248,15 @@ def check_cell(n, seed, box, workers, runs_out, from_runs, tolerance, strict, as
         if res["skipped"]:
             click.echo(f"{len(res['skipped'])} runs outside the tables: "
                        + "; ".join(s["run"] for s in res["skipped"]))
+        if res["beyond_validated"]:
+            click.echo(f"{len(res['beyond_validated'])} runs beyond the validated range (the "
+                       "fit reports nothing there), not scored: " + "; ".join(
+                           f"{b['run']} ({b['reason']})" for b in res["beyond_validated"]))
         click.echo(("within" if res["passes"] else "EXCEEDS") + f" {100 * tolerance:g} % "
-                   "(the worst point of every stage)")
+                   "(the worst point of every stage)" if res["rows"] else
+                   "no run inside the validated range: nothing scored")
+    if strict and not res["rows"]:
+        raise AfmcellError("check-cell: no run inside the validated range to score")
     if strict and not res["passes"]:
         raise AfmcellError(f"cell model error exceeds {100 * tolerance:g} % in at least one "
                            "stage")

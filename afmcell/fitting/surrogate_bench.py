@@ -18,8 +18,9 @@ from typing import Mapping
 
 import numpy as np
 
+from ._validity import K_II_VALID, S_VALID
 from .cell_model import (CellModel, composition_errors, load_capsule_table,
-                         load_envelope_table, run_params)
+                         load_envelope_table, run_params, turgor_strain)
 from .synth_fe import BOXES, _box, _cells, fe_runs, load_runs
 
 LADDER = (("linear", 100), ("linear", 200), ("cubic", 200), ("cubic", 400), ("cubic", 800))
@@ -91,25 +92,50 @@ STORED_SETS = {("recovery", 1): "tests/data/fe_box_runs.npz",
 SHIPPED = ("cubic", 400)
 
 
+def _beyond_validated(cond: str, cell, run) -> str | None:
+    """Why the true cell of an FE run lies beyond the range the fit reports in (its wall
+    stiffening ``K_II`` above ``K_II_VALID`` or its turgor strain above ``S_VALID``:
+    fitting/_validity.py), else None."""
+    spec = run.get("spec", {})
+    m = CellModel(c0=float(spec["c0"]), R_t=float(spec["R_t"]),
+                  half_angle=float(spec["half_angle"]))
+    prm = run_params(cell, spec)
+    k2, s = m.wall(prm)["K_II"], turgor_strain({**m.base, **prm})
+    if k2 > K_II_VALID:
+        return f"K_II = {k2:.3g} > {K_II_VALID:g}"
+    if s > S_VALID:
+        return f"turgor strain {s:.3g} > {S_VALID:g}"
+    return None
+
+
 def check_cell_model(n: int, seed: int, *, box: str = "recovery",
                      conditions=("milliq", "cacl2"), workers: int = 1, runs_file=None,
                      from_runs=None, mesh: str = "coarse", solver: str = "scipy",
-                     tolerance: float = 0.02) -> dict:
+                     tolerance: float = 0.02, progress=None) -> dict:
     """The fit's cell model (:class:`~afmcell.fitting.cell_model.CellModel`, the shipped
     tables, cubic, ``n`` = 400) against fresh full FE runs of ``n`` cells per bath drawn at
     random from the box ``box`` (a name of :data:`~afmcell.fitting.synth_fe.BOXES`) with
     ``seed``, as ``afmcell generate --forward fe --box-name BOX -n N --seed SEED`` draws them:
     :func:`bench_cell_model`'s rows (per stage the median over runs of each run's median and
-    worst relative force error, the worst of all) and ``passes``: every stage's worst within
-    ``tolerance``. ``runs_file`` keeps the FE runs (``afmcell bench surrogate`` reads them);
-    ``from_runs`` reads them from such a file instead of running the FE."""
+    worst relative force error, the worst of all) over the runs whose true cell is inside the
+    range the fit reports in (``beyond_validated``: the others, not scored) and ``passes``:
+    every stage's worst within ``tolerance``. ``runs_file`` keeps the FE runs (``afmcell bench surrogate`` reads them);
+    ``from_runs`` reads them from such a file instead of running the FE; ``progress(done,
+    total)`` after each FE run."""
     if box not in BOXES:
         raise ValueError(f"box {box!r}: one of {', '.join(BOXES)}")
     cells = _cells(conditions, int(n), int(seed), _box(box))
     runs = fe_runs(cells, mesh=mesh, solver=solver, workers=workers, box=True,
-                   runs_file=runs_file, from_runs=from_runs)
-    res = bench_cell_model({(c, i): (cell, run) for (c, i, cell), run in zip(cells, runs)},
-                           ladder=(SHIPPED,))
+                   runs_file=runs_file, from_runs=from_runs, progress=progress)
+    inside, beyond = {}, []
+    for (c, i, cell), run in zip(cells, runs):
+        why = None if isinstance(run, str) else _beyond_validated(c, cell, run)
+        if why:
+            beyond.append({"run": f"{c}_{i:03d}", "reason": why})
+        else:
+            inside[(c, i)] = (cell, run)
+    res = bench_cell_model(inside, ladder=(SHIPPED,))
+    res["beyond_validated"] = beyond
     worst = {r["stage"]: r["worst"] for r in res["rows"]}
     calib = STORED_SETS.get((box, int(seed)))
     return {**res, "box": box, "seed": int(seed), "n_per_bath": int(n), "mesh": mesh,

@@ -15,6 +15,7 @@ writes the curves in order with the same seeded draws, so the files do not depen
 
 from __future__ import annotations
 
+import contextlib
 import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -244,11 +245,12 @@ def load_runs(path) -> dict:
 
 
 def fe_runs(cells, *, mesh="coarse", solver: str = "scipy", workers: int = 1,
-            box: bool = True, runs_file=None, from_runs=None) -> list:
+            box: bool = True, runs_file=None, from_runs=None, progress=None) -> list:
     """The full FE run of each drawn cell (``cells`` from :func:`_cells`: ``(condition, index,
     cell)``), Table 1's tip; a failed run is its reason (a string) with ``box``, else an error.
     ``runs_file``: saved there (:func:`save_runs`); ``from_runs``: read from such a file instead
-    (the cells must be the stored ones: same seed, conditions and box)."""
+    (the cells must be the stored ones: same seed, conditions and box). ``progress(done,
+    total)`` after each run."""
     R_t, half_angle = 20e-9, math.radians(15.0)
     if from_runs is not None:
         stored = load_runs(from_runs)
@@ -262,11 +264,13 @@ def fe_runs(cells, *, mesh="coarse", solver: str = "scipy", workers: int = 1,
     specs = [_spec(synth.CONDITIONS[c], cell, R_t, half_angle, mesh, solver)
              for c, _, cell in cells]
     runner = run_fe_or_reason if box else run_fe
-    if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers, initializer=single_threaded) as pool:
-            runs = list(pool.map(runner, specs))
-    else:
-        runs = [runner(s) for s in specs]
+    runs = []
+    with ProcessPoolExecutor(max_workers=workers, initializer=single_threaded) \
+            if workers > 1 else contextlib.nullcontext() as pool:
+        for run in (pool.map(runner, specs) if pool else map(runner, specs)):
+            runs.append(run)
+            if progress:
+                progress(len(runs), len(specs))
     if runs_file:                     # the FE runs, kept before anything else is done
         save_runs(runs_file, cells, runs)
     return runs

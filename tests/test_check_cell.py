@@ -7,6 +7,7 @@ import pytest
 
 from afmcell.cli import cli
 from afmcell.cli._common import run_guarded
+from afmcell.errors import ParameterError
 from afmcell.fitting.surrogate_bench import bench_cell_model, check_cell_model
 
 BOX_RUNS = Path(__file__).parent / "data" / "fe_box_runs.npz"
@@ -28,7 +29,7 @@ def test_check_cell_draws_the_cells_generate_draws():
     assert res["n_runs"] == 50 and not res["held_out"] and "fe_box_runs.npz" in res["note"]
     assert 0.1 < res["worst_by_stage"]["III"] < 0.15 and not res["passes"]
     assert res["worst_by_stage"]["II"] < 0.06
-    with pytest.raises(ValueError, match="box 'nope'"):
+    with pytest.raises(ParameterError, match="unknown recovery box 'nope'"):
         check_cell_model(1, 1, box="nope")
 
 

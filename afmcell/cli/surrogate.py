@@ -229,6 +229,7 @@ def check_cell(n, seed, box, workers, runs_out, from_runs, tolerance, strict, as
     if from_runs is None:
         click.echo(f"check-cell: {2 * n} full FE runs ({box} box, seed {seed}, {workers} "
                    "workers)...", err=True)
+
     def fe_progress(done, total):
         click.echo(f"\rcheck-cell: {done}/{total} FE runs", err=True, nl=done == total)
 

@@ -89,7 +89,7 @@ CAPSULE_FORWARD = "fe-capsule-t1"
 #: deflects, over ``L``: the compacted capsule takes ``delta (1 - F_c/F) exp(-(w - w_c)/L)``
 #: more depth (``w`` the envelope's deflection, ``w_c`` at the compaction), with
 #: ``L = STAGE3_DECAY (t_c/200 nm)^STAGE3_DECAY_TC exp(-(K_III - 1)/STAGE3_DECAY_K3)``
-#: (:func:`stage3_decay`). Per run (session 12: ``delta`` and ``L`` fitted to each of the
+#: (:func:`stage3_decay`). Per run (session 13: ``delta`` and ``L`` fitted to each of the
 #: 131 stored full FE runs) ``delta`` is 0.72 nm (sd 0.13 nm) and ``ln L`` scatters by 0.43;
 #: ``L`` correlates with ``K_III - 1`` (the capsule bending with the wall outside the tip) and
 #: ``t_c``, which take that scatter to 0.28 (nothing else in the run's parameters, ``N``,

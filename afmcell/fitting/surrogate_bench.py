@@ -21,7 +21,7 @@ import numpy as np
 from ._validity import K_II_VALID, S_VALID
 from .cell_model import (CellModel, composition_errors, load_capsule_table,
                          load_envelope_table, run_params, turgor_strain)
-from .synth_fe import BOXES, _box, _cells, fe_runs, load_runs
+from .synth_fe import box_named, draw_cells, fe_runs, load_runs
 
 LADDER = (("linear", 100), ("linear", 200), ("cubic", 200), ("cubic", 400), ("cubic", 800))
 
@@ -92,7 +92,7 @@ STORED_SETS = {("recovery", 1): "tests/data/fe_box_runs.npz",
 SHIPPED = ("cubic", 400)
 
 
-def _beyond_validated(cond: str, cell, run) -> str | None:
+def _beyond_validated(cell, run) -> str | None:
     """Why the true cell of an FE run lies beyond the range the fit reports in (its wall
     stiffening ``K_II`` above ``K_II_VALID`` or its turgor strain above ``S_VALID``:
     fitting/_validity.py), else None."""
@@ -119,17 +119,15 @@ def check_cell_model(n: int, seed: int, *, box: str = "recovery",
     :func:`bench_cell_model`'s rows (per stage the median over runs of each run's median and
     worst relative force error, the worst of all) over the runs whose true cell is inside the
     range the fit reports in (``beyond_validated``: the others, not scored) and ``passes``:
-    every stage's worst within ``tolerance``. ``runs_file`` keeps the FE runs (``afmcell bench surrogate`` reads them);
-    ``from_runs`` reads them from such a file instead of running the FE; ``progress(done,
-    total)`` after each FE run."""
-    if box not in BOXES:
-        raise ValueError(f"box {box!r}: one of {', '.join(BOXES)}")
-    cells = _cells(conditions, int(n), int(seed), _box(box))
+    every stage's worst within ``tolerance``. ``runs_file`` keeps the FE runs (``afmcell
+    bench surrogate`` reads them); ``from_runs`` reads them from such a file instead of running
+    the FE; ``progress(done, total)`` after each FE run."""
+    cells = draw_cells(conditions, int(n), int(seed), box_named(box))
     runs = fe_runs(cells, mesh=mesh, solver=solver, workers=workers, box=True,
                    runs_file=runs_file, from_runs=from_runs, progress=progress)
     inside, beyond = {}, []
     for (c, i, cell), run in zip(cells, runs):
-        why = None if isinstance(run, str) else _beyond_validated(c, cell, run)
+        why = None if isinstance(run, str) else _beyond_validated(cell, run)
         if why:
             beyond.append({"run": f"{c}_{i:03d}", "reason": why})
         else:

@@ -66,7 +66,7 @@ BOXES = {"recovery": BOX, "high-n": BOX_HIGH_N, "dense": BOX_DENSE, "dense-n26":
          "soft": BOX_SOFT}
 
 
-def _box(box) -> dict:
+def box_named(box) -> dict:
     """A box by name (:data:`BOXES`), ``True`` for :data:`BOX`, or a box dict itself."""
     if box is True:
         return BOX
@@ -81,7 +81,7 @@ def draw_box_cell(rng, box=None) -> dict:
     """A cell drawn uniformly (log-uniformly for ``N``, ``p``, ``E_e``) in ``box`` (default
     :data:`BOX`), redrawn while its turgor strain exceeds :data:`BOX_STRAIN_MAX`."""
     t_e = PARAMS["t_e"].default
-    box = BOX if box is None else _box(box)
+    box = BOX if box is None else box_named(box)
     while True:
         cell = {k: (10 ** float(rng.uniform(math.log10(lo), math.log10(hi))) if sc == "log"
                     else float(rng.uniform(lo, hi))) for k, (lo, hi, sc) in box.items()}
@@ -185,7 +185,10 @@ def _draw(cond, rng, box) -> dict:
     return draw_box_cell(rng, box) if box else draw_cell(cond, rng)
 
 
-def _cells(conditions, n, seed, box=False):
+def draw_cells(conditions, n, seed, box=False) -> list:
+    """``(condition, index, cell)`` of ``n`` cells per condition, each drawn from its own seeded
+    generator (``[seed, condition index, index]``): around the condition's cell, or from
+    ``box`` (a box dict) where given. The draws of ``afmcell generate --forward fe``."""
     out = []
     for cname in conditions:
         cond = synth.CONDITIONS[cname]
@@ -246,7 +249,7 @@ def load_runs(path) -> dict:
 
 def fe_runs(cells, *, mesh="coarse", solver: str = "scipy", workers: int = 1,
             box: bool = True, runs_file=None, from_runs=None, progress=None) -> list:
-    """The full FE run of each drawn cell (``cells`` from :func:`_cells`: ``(condition, index,
+    """The full FE run of each drawn cell (``cells`` from :func:`draw_cells`: ``(condition, index,
     cell)``), Table 1's tip; a failed run is its reason (a string) with ``box``, else an error.
     ``runs_file``: saved there (:func:`save_runs`); ``from_runs``: read from such a file instead
     (the cells must be the stored ones: same seed, conditions and box). ``progress(done,
@@ -294,8 +297,8 @@ def generate_fe(out_dir, *, n: int = 20, seed: int = 0, conditions=("milliq", "c
     copy of the same FE-made cells (interval-coverage studies on stored runs); the truth
     records both seeds. ``noise_seed = seed`` writes the same files as ``None``."""
     if box:
-        box = _box(box)
-    cells = _cells(conditions, n, seed, box)
+        box = box_named(box)
+    cells = draw_cells(conditions, n, seed, box)
     runs = fe_runs(cells, mesh=mesh, solver=solver, workers=workers, box=bool(box),
                    runs_file=runs_file, from_runs=from_runs)
     by_key = {(c, i): (cell, run) for (c, i, cell), run in zip(cells, runs)}

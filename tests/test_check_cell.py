@@ -78,3 +78,11 @@ def test_check_cell_runs_fresh_fe(tmp_path):
     iii = next(r for r in res["rows"] if r["stage"] == "III")
     assert iii["n_runs"] == 2 and iii["median"] < 0.02, iii
     assert _rows(check_cell_model(1, 13, from_runs=runs)) == _rows(res)
+
+
+def test_cli_box_names_are_the_boxes():
+    """The CLI spells the box names without importing the fitting layer: the same as
+    synth_fe.BOXES."""
+    from afmcell.cli._common import BOX_NAMES
+    from afmcell.fitting.synth_fe import BOXES
+    assert BOX_NAMES == tuple(BOXES)

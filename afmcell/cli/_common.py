@@ -14,6 +14,11 @@ from ..params import get as get_param
 from ..units import parse_quantity
 
 
+#: the named boxes of the FE-made cells (fitting.synth_fe.BOXES, spelled here so that the CLI
+#: does not import the fitting layer to build its options; tests/test_check_cell.py checks them)
+BOX_NAMES = ("recovery", "high-n", "dense", "dense-n26", "soft")
+
+
 def lazy_group_class(registry: dict, section: str) -> type:
     """A click.Group class whose subcommands come from ``registry`` (name -> (module,
     attribute, one-line help)) and are imported only when used; names whose module is not

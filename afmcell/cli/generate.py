@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from ._common import BOX_NAMES
+
 
 @click.command("generate")
 @click.argument("out_dir", type=click.Path(file_okay=False))
@@ -25,8 +27,7 @@ import click
 @click.option("--box", is_flag=True,
               help="with --forward fe: draw t_c, N, p, E_e, R over the recovery box "
                    "(docs/inversion.md) instead of around the condition's cell")
-@click.option("--box-name", type=click.Choice(["recovery", "high-n", "dense", "dense-n26",
-                                               "soft"]), default=None,
+@click.option("--box-name", type=click.Choice(BOX_NAMES), default=None,
               help="which box with --box (implies it): 'recovery' (the default: N 3e22-1e24 "
                    "m^-3), 'high-n' (the same box with N 1e24-1e25), 'dense' (N 1e25-1e27), "
                    "'dense-n26' (N 3e25-3e26) or 'soft' (E_e 5-50 MPa, N 1e23-1e26)")

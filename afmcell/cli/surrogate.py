@@ -7,7 +7,7 @@ import sys
 
 import click
 
-from ._common import Quantity, echo_json
+from ._common import BOX_NAMES, Quantity, echo_json
 
 
 def _progress(done: int, total: int) -> None:
@@ -205,17 +205,15 @@ def check(table, n_points, seed, method, tolerance, workers, scheduler, envelope
 @click.option("--seed", type=int, default=13, show_default=True,
               help="draws the cells (the stored run sets are seed 1 of the recovery box, 2 "
               "high-n, 3 dense-n26, 4 dense, 11 soft: not held out)")
-@click.option("--box-name", "box", type=click.Choice(["recovery", "high-n", "dense",
-                                                      "dense-n26", "soft"]),
-              default="recovery", show_default=True, help="the box the cells are drawn from "
+@click.option("--box-name", "box", type=click.Choice(BOX_NAMES), default="recovery", show_default=True, help="the box the cells are drawn from "
               "(as `afmcell generate --box-name`)")
 @click.option("--workers", type=click.IntRange(1, 256), default=1, show_default=True)
 @click.option("--runs-out", type=click.Path(dir_okay=False), default=None,
               help="keep the FE runs in this .npz (`afmcell bench surrogate` reads it)")
 @click.option("--from-runs", type=click.Path(exists=True, dir_okay=False), default=None,
               help="read the FE runs from such a file instead of running the FE")
-@click.option("--tolerance", type=float, default=0.02, show_default=True,
-              help="worst relative force error a stage may have")
+@click.option("--tolerance", type=click.FloatRange(0, None, min_open=True), default=0.02,
+              show_default=True, help="worst relative force error a stage may have")
 @click.option("--strict", is_flag=True, help="exit 1 when a stage exceeds --tolerance")
 @click.option("--json", "as_json", is_flag=True, help="print only JSON on stdout")
 def check_cell(n, seed, box, workers, runs_out, from_runs, tolerance, strict, as_json):

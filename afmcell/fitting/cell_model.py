@@ -346,7 +346,7 @@ class CellModel:
         # over L (stage3_decay) of the envelope's deflection beyond the compaction
         extra = 0.0
         decay = stage3_decay(p["t_c"], k3, self.stage3_decay) if delay else 0.0
-        if delay and decay > 1e-15:   # (L below 1e-15 m from K_III - 1 of about 0.1: none)
+        if decay > 1e-15:   # (no delay, or L below 1e-15 m from K_III - 1 of about 0.1: none)
             w3c = math.exp(_loglog_at(lF_c, l3, lgb)) if l3[0] < lF_c < l3[-1] else 0.0
             extra = delay * -np.expm1(np.minimum(lF_c - lF, 0.0)) * np.exp(
                 -np.maximum(w3 - w3c, 0.0) / decay)

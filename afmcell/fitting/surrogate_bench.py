@@ -125,14 +125,14 @@ def check_cell_model(n: int, seed: int, *, box: str = "recovery",
     cells = draw_cells(conditions, int(n), int(seed), box_named(box))
     runs = fe_runs(cells, mesh=mesh, solver=solver, workers=workers, box=True,
                    runs_file=runs_file, from_runs=from_runs, progress=progress)
-    inside, beyond = {}, []
+    scored, beyond = {}, []       # (a failed FE run is scored as failed by the bench)
     for (c, i, cell), run in zip(cells, runs):
         why = None if isinstance(run, str) else _beyond_validated(cell, run)
         if why:
             beyond.append({"run": f"{c}_{i:03d}", "reason": why})
         else:
-            inside[(c, i)] = (cell, run)
-    res = bench_cell_model(inside, ladder=(SHIPPED,))
+            scored[(c, i)] = (cell, run)
+    res = bench_cell_model(scored, ladder=(SHIPPED,))
     res["beyond_validated"] = beyond
     worst = {r["stage"]: r["worst"] for r in res["rows"]}
     calib = STORED_SETS.get((box, int(seed)))

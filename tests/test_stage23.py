@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from afmcell.fitting import stage23
+from afmcell.fitting import refine, stage23
 from afmcell.physics import brush
 
 NOISE = 10e-12
@@ -285,7 +285,7 @@ def test_refine_polishes_a_surrogate_optimum_with_the_forward_model():
     d, f = data(14)
     first = stage23.fit_stage23(d, f, stage23.surrogate_model(sur), noise=NOISE, box=box,
                                 starts=2, compare=False)
-    ref = stage23.refine_stage23(d, f, first, toy, noise=NOISE, box=box)
+    ref = refine.refine_stage23(d, f, first, toy, noise=NOISE, box=box)
     delta = ref.models["refine"]["delta"]
     assert set(delta) == set(TRUE)
     assert ref.models["refine"]["chisqr_refined"] <= ref.models["refine"]["chisqr_surrogate"] + 1e-6
@@ -643,3 +643,22 @@ def test_free_double_layer_baseline_recovers_the_amplitude_under_a_residual_base
         with pytest.raises(ParameterError):
             stage23.fit_stage23(d, f, toy_contact, double_layer_free={**spec, "baseline": bad},
                                 **kw)
+
+
+def test_screened_starts_polish_the_best_to_the_unscreened_optimum(monkeypatch):
+    """Every start gets SCREEN_NFEV evaluations; the best is then polished with the rest of
+    max_nfev. With a budget far too small to converge (20), the polished fit must reach the
+    optimum the unscreened starts reach, and report it valid (converged)."""
+    d, f = data(6)
+    kw = dict(noise=NOISE, starts=3, seed=0)
+    monkeypatch.setattr(stage23, "SCREEN_NFEV", 10 ** 6)
+    full = stage23.fit_stage23(d, f, toy, **kw)
+    monkeypatch.setattr(stage23, "SCREEN_NFEV", 20)
+    screened = stage23.fit_stage23(d, f, toy, **kw)
+    g_full, g_scr = full.models["gel"], screened.models["gel"]
+    assert g_scr["valid"]
+    assert g_scr["chisqr"] == pytest.approx(g_full["chisqr"], rel=1e-6)
+    for n in ("t_c", "N", "p", "E_e"):
+        assert screened.best[n] == pytest.approx(full.best[n], rel=1e-3), n
+    # the other starts stopped at the budget, the best one ran on
+    assert g_scr["nfev"] < g_full["nfev"]

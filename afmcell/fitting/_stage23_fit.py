@@ -419,9 +419,9 @@ def fe_cell_model(model: CellModel, **fe_kw):
 
 
 def _refine(res, d, f, model, *, warnings, max_nfev, forward=None, **kw):
-    """Polish ``res`` with the full FE (stage23.refine_stage23); ``models["refine"]`` holds the
+    """Polish ``res`` with the full FE (refine.refine_stage23); ``models["refine"]`` holds the
     change of every parameter; the reported parameters stay the surrogate fit's."""
-    from .stage23 import refine_stage23
+    from .refine import refine_stage23
     fwd = forward or fe_cell_model(model)
     try:
         ref = refine_stage23(d, f, res, fwd, max_nfev=max_nfev, surrogate=model, **kw)

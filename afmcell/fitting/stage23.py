@@ -50,6 +50,11 @@ BAD_RESIDUAL = 1e6
 #: Stage II stands above the noise when the model's force there peaks above this many noise
 #: rms; below it N is not determined, nor t_c without a resolved contact
 STAGE2_SNR_MIN = 3.0
+#: a multi-start's evaluation budget per start before the best start is polished with the
+#: rest of ``max_nfev`` (session 14): starts stopped on the p-E_e valley's floor crawl there
+#: for hundreds of evaluations and were the slowest curves' time
+SCREEN_NFEV = 150
+
 
 
 def noise_from_baseline(x, force) -> float:
@@ -154,6 +159,16 @@ _NOT_REPEATED = ("depth", "force", "model", "noise", "initial", "starts", "_rest
 #: the fit's coordinates that are not cell parameters: the contact shift, the free double
 #: layer's amplitude and its residual baseline (not profiled, not given verdicts)
 NUISANCE = ("dx", "A_dl", *_dl_free.BASELINE)
+
+
+def _least_squares(userfcn, params, max_nfev):
+    """One bounded least-squares run from ``params``: ``(chisqr, minimizer, result)``."""
+    mini = lmfit.Minimizer(userfcn, params, nan_policy="raise", calc_covar=False)
+    # x_scale "jac": each coordinate scaled by its Jacobian column's norm, so that the trust
+    # region is round in the curvature's units along the p-E_e valley (session 10: 0.72x the
+    # fit's time on the CaCl2 samples, fewer starts stopped at max_nfev)
+    res = mini.minimize(method="least_squares", max_nfev=max_nfev, x_scale="jac")
+    return float(res.chisqr), mini, res
 
 
 def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | None = None,
@@ -282,6 +297,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
 
     rng = np.random.default_rng(seed)
     runs = []
+    budget = min(max_nfev, SCREEN_NFEV) if int(starts) > 1 else max_nfev
     for i in range(max(1, int(starts))):
         params = lmfit.Parameters()
         q = {}
@@ -309,13 +325,13 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                                                      coords["t_c"].lo, coords["t_c"].hi)))
         for n in free:
             params.add(n, value=float(np.clip(q[n], 0.0, 1.0)), min=0.0, max=1.0)
-        mini = lmfit.Minimizer(userfcn, params, nan_policy="raise", calc_covar=False)
-        # x_scale "jac": each coordinate scaled by its Jacobian column's norm, so that the
-        # trust region is round in the curvature's units along the p-E_e valley (session 10:
-        # 0.72x the fit's time on the CaCl2 samples, fewer starts stopped at max_nfev)
-        res = mini.minimize(method="least_squares", max_nfev=max_nfev, x_scale="jac")
-        runs.append((float(res.chisqr), mini, res))
+        runs.append(_least_squares(userfcn, params, budget))
     runs.sort(key=lambda r: r[0])
+    r = runs[0][2]
+    if r.aborted and budget < max_nfev:        # the best start, stopped by the budget: polished
+        pol = _least_squares(userfcn, r.params, max(max_nfev - r.nfev, 1))
+        pol[2].nfev += r.nfev
+        runs[0] = min(pol, runs[0], key=lambda x: x[0])
     chi2, mini, res = runs[0]
     qbest = {n: float(res.params[n].value) for n in free}
     best = physical(qbest)
@@ -516,70 +532,3 @@ def at_bound(v: float, lo: float, hi: float, scale: str, tol: float = 1e-3) -> b
     box, in log for a ``"log"`` axis): the data push the parameter outside the model's range."""
     rel = (math.log(v / lo) / math.log(hi / lo) if scale == "log" else (v - lo) / (hi - lo))
     return rel < tol or rel > 1 - tol
-
-
-def refine_stage23(depth, force, first: Stage23Result, forward: Callable, *, noise: float,
-                   max_nfev: int = 60, surrogate: Callable | None = None,
-                   **kw) -> Stage23Result:
-    """``--refine fe``: polish a surrogate optimum with the full forward model.
-
-    One start at ``first``'s optimum, the same box, fixes and priors (pass them in ``kw``),
-    ``forward`` (e.g. ``surrogate_cell.fe_forward``) as the model and a small evaluation budget.
-    Only what ``first`` determined is polished: a parameter it did not determine (status not
-    ``fitted``, or at a bound of the box) is held at its surrogate optimum, so the budget goes
-    to the parameters the data carry. ``models["refine"]`` reports, for every parameter, the
-    surrogate's and the refined optimum (relative change, and in units of the surrogate's
-    standard error where it has one), which were held, whether the budget ran out, and, with
-    ``surrogate`` (the fit's model), the difference of the two models at the surrogate's
-    optimum (the first full evaluation): the surrogate's own error on this curve.
-    """
-    init = {n: v for n, v in first.best.items() if n in NAMES or n in NUISANCE}
-    box = {**DEFAULT_BOX, **(kw.get("box") or {})}
-    box.update({n: (lo, hi, box[n][2]) for n, (lo, hi) in (kw.get("priors") or {}).items()})
-    fix = dict(kw.get("fix") or {})
-    held = {}
-    for n in NAMES:
-        if n in fix:
-            continue
-        par = first.parameters.get(n)
-        lo, hi, scale = box[n]
-        v = float(first.best[n])
-        if par is None or par.status != "fitted" or at_bound(v, lo, hi, scale):
-            held[n] = min(max(v, lo), hi)
-    calls = []
-
-    def recording(params, d):
-        out = forward(params, d)
-        if not calls:
-            calls.append((dict(params), np.array(d, dtype=float), np.array(out, dtype=float)))
-        return out
-    kw = dict(kw, starts=1, initial=init, max_nfev=max_nfev, fix={**fix, **held})
-    kw.setdefault("compare", False)
-    res = fit_stage23(depth, force, recording, noise=noise, model_name="gel_refined", **kw)
-    delta = {}
-    for n in NAMES:
-        a, b = first.best.get(n), res.best.get(n)
-        if a is None or b is None:
-            continue
-        se = first.parameters[n].stderr if n in first.parameters else None
-        delta[n] = {"surrogate": float(a), "refined": float(b),
-                    "relative_change": float((b - a) / a) if a else None,
-                    "in_stderr": float((b - a) / se) if se else None,
-                    "held": n in held or n in fix,
-                    "status": res.parameters[n].status if n in res.parameters else None}
-    nfev = int(res.models["gel_refined"]["nfev"])
-    out = {"delta": delta, "held": sorted(held), "nfev": nfev,
-           "budget_exhausted": nfev >= max_nfev,
-           "chisqr_surrogate": first.models.get("gel", {}).get("chisqr"),
-           "chisqr_refined": res.models["gel_refined"]["chisqr"]}
-    if surrogate is not None and calls:
-        p0, d0, f_fe = calls[0]
-        f_s = np.asarray(surrogate(p0, d0), dtype=float)
-        sel = np.abs(f_fe) > noise            # where the force is resolvable
-        if sel.any():
-            r = np.abs(f_s[sel] - f_fe[sel]) / np.abs(f_fe[sel])
-            out["surrogate_vs_full_at_optimum"] = {
-                "median_rel": float(np.median(r)), "max_rel": float(np.max(r)),
-                "n_points": int(sel.sum()), "where": "points with |F| > noise"}
-    res.models["refine"] = out
-    return res

@@ -644,21 +644,3 @@ def test_free_double_layer_baseline_recovers_the_amplitude_under_a_residual_base
             stage23.fit_stage23(d, f, toy_contact, double_layer_free={**spec, "baseline": bad},
                                 **kw)
 
-
-def test_screened_starts_polish_the_best_to_the_unscreened_optimum(monkeypatch):
-    """Every start gets SCREEN_NFEV evaluations; the best is then polished with the rest of
-    max_nfev. With a budget far too small to converge (20), the polished fit must reach the
-    optimum the unscreened starts reach, and report it valid (converged)."""
-    d, f = data(6)
-    kw = dict(noise=NOISE, starts=3, seed=0)
-    monkeypatch.setattr(stage23, "SCREEN_NFEV", 10 ** 6)
-    full = stage23.fit_stage23(d, f, toy, **kw)
-    monkeypatch.setattr(stage23, "SCREEN_NFEV", 20)
-    screened = stage23.fit_stage23(d, f, toy, **kw)
-    g_full, g_scr = full.models["gel"], screened.models["gel"]
-    assert g_scr["valid"]
-    assert g_scr["chisqr"] == pytest.approx(g_full["chisqr"], rel=1e-6)
-    for n in ("t_c", "N", "p", "E_e"):
-        assert screened.best[n] == pytest.approx(full.best[n], rel=1e-3), n
-    # the other starts stopped at the budget, the best one ran on
-    assert g_scr["nfev"] < g_full["nfev"]

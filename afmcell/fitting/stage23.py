@@ -50,11 +50,6 @@ BAD_RESIDUAL = 1e6
 #: Stage II stands above the noise when the model's force there peaks above this many noise
 #: rms; below it N is not determined, nor t_c without a resolved contact
 STAGE2_SNR_MIN = 3.0
-#: a multi-start's evaluation budget per start before the best start is polished with the
-#: rest of ``max_nfev`` (session 14): starts stopped on the p-E_e valley's floor crawl there
-#: for hundreds of evaluations and were the slowest curves' time
-SCREEN_NFEV = 150
-
 
 
 def noise_from_baseline(x, force) -> float:
@@ -159,16 +154,6 @@ _NOT_REPEATED = ("depth", "force", "model", "noise", "initial", "starts", "_rest
 #: the fit's coordinates that are not cell parameters: the contact shift, the free double
 #: layer's amplitude and its residual baseline (not profiled, not given verdicts)
 NUISANCE = ("dx", "A_dl", *_dl_free.BASELINE)
-
-
-def _least_squares(userfcn, params, max_nfev):
-    """One bounded least-squares run from ``params``: ``(chisqr, minimizer, result)``."""
-    mini = lmfit.Minimizer(userfcn, params, nan_policy="raise", calc_covar=False)
-    # x_scale "jac": each coordinate scaled by its Jacobian column's norm, so that the trust
-    # region is round in the curvature's units along the p-E_e valley (session 10: 0.72x the
-    # fit's time on the CaCl2 samples, fewer starts stopped at max_nfev)
-    res = mini.minimize(method="least_squares", max_nfev=max_nfev, x_scale="jac")
-    return float(res.chisqr), mini, res
 
 
 def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | None = None,
@@ -297,7 +282,6 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
 
     rng = np.random.default_rng(seed)
     runs = []
-    budget = min(max_nfev, SCREEN_NFEV) if int(starts) > 1 else max_nfev
     for i in range(max(1, int(starts))):
         params = lmfit.Parameters()
         q = {}
@@ -325,13 +309,13 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                                                      coords["t_c"].lo, coords["t_c"].hi)))
         for n in free:
             params.add(n, value=float(np.clip(q[n], 0.0, 1.0)), min=0.0, max=1.0)
-        runs.append(_least_squares(userfcn, params, budget))
+        mini = lmfit.Minimizer(userfcn, params, nan_policy="raise", calc_covar=False)
+        # x_scale "jac": each coordinate scaled by its Jacobian column's norm, so that the
+        # trust region is round in the curvature's units along the p-E_e valley (session 10:
+        # 0.72x the fit's time on the CaCl2 samples, fewer starts stopped at max_nfev)
+        res = mini.minimize(method="least_squares", max_nfev=max_nfev, x_scale="jac")
+        runs.append((float(res.chisqr), mini, res))
     runs.sort(key=lambda r: r[0])
-    r = runs[0][2]
-    if r.aborted and budget < max_nfev:        # the best start, stopped by the budget: polished
-        pol = _least_squares(userfcn, r.params, max(max_nfev - r.nfev, 1))
-        pol[2].nfev += r.nfev
-        runs[0] = min(pol, runs[0], key=lambda x: x[0])
     chi2, mini, res = runs[0]
     qbest = {n: float(res.params[n].value) for n in free}
     best = physical(qbest)

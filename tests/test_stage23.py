@@ -644,3 +644,30 @@ def test_free_double_layer_baseline_recovers_the_amplitude_under_a_residual_base
             stage23.fit_stage23(d, f, toy_contact, double_layer_free={**spec, "baseline": bad},
                                 **kw)
 
+
+
+def test_unmeasured_contact_gives_t_c_the_valley_profile_error():
+    """A contact taken as a uniform range and a weak Stage II (about 5x the noise): t_c sits on
+    its valley with the contact shift, so its error is the profile's half-width along that
+    valley (profile.t_c_error), never below the Jacobian's. The valley walk's interval is
+    checked against lmfit's profile (profile_interval, an independent implementation: every
+    other parameter re-fitted by lmfit at each step)."""
+    cell = dict(TRUE, N=3e23)
+    d, f = _shifted_data(21, 120e-9, true=cell, model=toy_fixed_onset)
+    kw = dict(noise=NOISE, starts=3, seed=0, fix={"E_e": TRUE["E_e"]}, compare=False,
+              contact={"lo": 0.0, "hi": 400e-9})
+    r = stage23.fit_stage23(d, f, toy_fixed_onset, **kw)
+    tc, entry = r.parameters["t_c"], r.models["gel"]["profiles"]["t_c"]
+    assert tc.status == "fitted" and entry["method"] == "valley"
+    assert abs(r.correlations["t_c|dx"]) > 0.99
+    assert tc.stderr >= entry["jacobian_stderr"]
+    assert tc.stderr == pytest.approx(0.5 * (entry["upper"] - entry["lower"]), rel=1e-9)
+    ref = stage23.fit_stage23(d, f, toy_fixed_onset, profile=["t_c"], **kw)
+    prof = ref.models["gel"]["profiles"]["t_c"]
+    assert "method" not in prof and prof["status"] == "ok"      # lmfit's, not the walk's
+    half = 0.5 * (prof["upper"] - prof["lower"])
+    assert abs(entry["lower"] - prof["lower"]) < 0.15 * half
+    assert abs(entry["upper"] - prof["upper"]) < 0.15 * half
+    # a measured contact (a Gaussian prior on the shift) leaves the Jacobian's error
+    r2 = stage23.fit_stage23(d, f, toy_fixed_onset, **{**kw, "contact": {"sigma": 5e-9}})
+    assert "t_c" not in r2.models["gel"]["profiles"]

@@ -422,6 +422,38 @@ def e_e_error(resid, q, J, i_e, i_p, corr, se_log, best, x_of_q, *, threshold, c
     return entry, float(se_log), warnings, lower_q
 
 
+def t_c_error(resid, q, J, i_t, i_x, corr, se, span, x_of_q, *, threshold, chi2, snr,
+              snr_min):
+    """``t_c``'s error (m) where the contact is not measured: ``(profile entry or None, se,
+    warnings)``.
+
+    A contact taken as a uniform range leaves ``t_c`` on a valley with the contact shift
+    (``|r(t_c, dx)| > VALLEY_CORR``): the capsule's Stage II shape sets where along it the fit
+    sits, and where that shape stands only a few noise rms high, the profile is skewed. On 45
+    high-``N`` CaCl2 curves fitted with ``E_e`` known the Jacobian's error covered 71 % with a
+    pull standard deviation of 1.39 (58 % and 1.42 on a second noise draw); one curve's profile
+    was [224, 257] nm about 250 nm where the Jacobian said +-9 nm and the truth was 279 nm
+    (docs/inversion_history.md, session 14). So there, and where Stage II stands above the noise
+    (``snr >= snr_min``: else ``t_c`` is not determined anyway), the error is the half-width of
+    :func:`valley_interval` on ``t_c`` (index ``i_t``, ``i_x`` the shift's; ``span`` m per unit
+    of ``q``), never below the Jacobian's ``se``; below a better point found by the walk, the
+    larger distance from the value to an end."""
+    if not (abs(corr[i_t, i_x]) > VALLEY_CORR and snr is not None and snr >= snr_min):
+        return None, float(se), []
+    cpu0 = time.process_time()
+    vi = valley_interval(resid, q, J, i_t, threshold=threshold, chi2_min=chi2)
+    entry = {"method": "valley", "lower": x_of_q(vi.lower), "upper": x_of_q(vi.upper),
+             "lower_open": vi.lower_open, "upper_open": vi.upper_open, "n_evals": vi.n_evals,
+             "jacobian_stderr": float(se), "improved": vi.improved,
+             "cpu_s": time.process_time() - cpu0, "unit": "m"}
+    warnings = ["the profile of t_c found a better optimum than the fit"] if vi.improved else []
+    if vi.closed:
+        half = (max(vi.upper - q[i_t], q[i_t] - vi.lower) if vi.improved
+                else 0.5 * (vi.upper - vi.lower)) * span
+        se = max(float(se), float(half))
+    return entry, float(se), warnings
+
+
 def p_model_error(resid, q: Mapping, best: Mapping, se_log: float, *, h: float = 1e-3):
     """``p``'s error (log10 coordinate) with the forward model's Stage III error carried to it:
     ``(se_log, entry)``.

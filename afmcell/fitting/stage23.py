@@ -36,7 +36,7 @@ from ..params import PARAMS
 from . import _dl_free, identify
 from .model_compare import compare_stage2
 from .profile import (E_E_MODEL_REL_ERROR, VALLEY_RESTART_DROP, e_e_error, p_model_error,
-                      profile_interval)
+                      profile_interval, t_c_error)
 from .results import CurveData, ParamResult
 
 NAMES = ("t_c", "N", "p", "E_e")
@@ -383,6 +383,15 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                         f"chi-square {entry['chi2_drop']:.3g} lower): restarted there, "
                         f"chi-square {chi2:.6g} -> {chi2_new:.6g}",))
         warnings.extend(warn)
+    snr2 = _stage2_snr(model, best, d, noise)
+    if "t_c" in free and "dx" in free and sig_c is None and "t_c" not in profiles:
+        it = free.index("t_c")       # t_c on the valley with an unmeasured contact
+        entry, se_t[it], warn = t_c_error(
+            resid_z, qv, J, it, free.index("dx"), corr, se_t[it], coords["t_c"].span,
+            coords["t_c"].x, threshold=scale, chi2=chi2, snr=snr2, snr_min=STAGE2_SNR_MIN)
+        if entry:
+            prof_out["t_c"] = entry
+        warnings.extend(warn)
     p_entry = None                         # the Stage III model error, carried to p
     if "p" in free and model_rel_error and coords["p"].scale == "log":
         i_p = free.index("p")
@@ -407,7 +416,6 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                                list(se_t[phys_i]), cov_t[np.ix_(phys_i, phys_i)], log=logs,
                                corr_threshold=corr_threshold, rel_stderr_max=rel_stderr_max,
                                profiles=profiles, combos=combos)
-    snr2 = _stage2_snr(model, best, d, noise)
     if snr2 is not None and snr2 < STAGE2_SNR_MIN:
         within = (f"the Stage II force peaks at {snr2:.2g}x the noise (below "
                   f"{STAGE2_SNR_MIN:g}x): within the noise")

@@ -647,3 +647,36 @@ def test_joint_double_layer_of_a_dense_capsule_carries_the_residual_baseline(tmp
     for n in ("t_c", "N"):
         p = res.parameters[n]
         assert p.status == "fitted" and abs(p.value - cm[n]) < 3 * p.stderr, (n, p)
+
+
+@pytest.mark.slow
+def test_t_c_errors_hold_where_the_contact_is_not_measured(tmp_path):
+    """High-N CaCl2 (no Stage I: the contact is the onset of force, a uniform range behind it),
+    E_e known, four noise draws of the 13 stored cells. t_c lies on a valley with the contact
+    shift and its profile is skewed where Stage II stands a few noise rms high; its error is
+    the valley profile's half-width (profile.t_c_error). Measured (docs/inversion.md,
+    "Uncertainty", session 14; the 330-curve draws): pull standard deviation 1.39 / 1.42 with
+    the Jacobian's error, 1.02 / 0.96 with the profile's. Here: 38 fitted, pull standard
+    deviation 1.03, 79 % covered, one beyond 3 errors (the Jacobian's error: 1.54)."""
+    from afmcell.fitting import synth_fe
+    if not HIGH_N_RUNS.exists():
+        pytest.skip("tests/data/fe_box_runs_highN.npz is not present")
+    z = []
+    for ns in (2, 201, 202, 212):
+        out = tmp_path / f"n{ns}"
+        synth_fe.generate_fe(out, n=13, seed=2, box="high-n", from_runs=HIGH_N_RUNS,
+                             conditions=("cacl2",), noise_seed=ns)
+        res = recovery.run_recovery(out, fix_truth=("E_e",))
+        z += _z(res, "t_c")
+        for r in res["rows"]:
+            gel = r.get("gel") or {}
+            if r["params"]["t_c"]["status"] == "fitted":
+                prof = gel.get("profiles", {}).get("t_c")
+                assert prof is None or prof["method"] == "valley"
+                if prof:
+                    assert r["params"]["t_c"]["stderr"] >= prof["jacobian_stderr"]
+    z = np.asarray(z)
+    assert z.size >= 35
+    assert np.std(z) < 1.2
+    assert _covers({"n_fitted": z.size, "coverage_68": float(np.mean(np.abs(z) < 1))})
+    assert np.sum(np.abs(z) > 4) <= 1

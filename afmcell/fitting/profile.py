@@ -387,6 +387,29 @@ def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
                           n_ev, bool(improved), float(c_fit - c_ref), tuple(map(float, z_min)))
 
 
+def valley_error(resid, q, J, i, best, x_of_q, *, threshold, chi2, jacobian_stderr, unit,
+                 report_min=False):
+    """:func:`valley_interval` on coordinate ``i`` of the fit's ``q`` as an error:
+    ``(interval, profile entry, half)``. ``half`` [``unit``] is the interval's half-width about
+    ``best`` (the value, ``x_of_q`` the coordinate's physical value), or, below a better point
+    found by the walk, the larger distance from ``best`` to an end, so that it contains the
+    interval; None where a side is open. ``report_min``: the entry also gives that point
+    (``at_min``) and its drop in chi-square."""
+    cpu0 = time.process_time()
+    vi = valley_interval(resid, q, J, i, threshold=threshold, chi2_min=chi2)
+    lo, hi = x_of_q(vi.lower), x_of_q(vi.upper)
+    entry = {"method": "valley", "lower": lo, "upper": hi, "lower_open": vi.lower_open,
+             "upper_open": vi.upper_open, "n_evals": vi.n_evals,
+             "jacobian_stderr": jacobian_stderr, "improved": vi.improved}
+    if report_min:
+        entry.update(at_min=x_of_q(vi.q_min[i]), chi2_drop=vi.chi2_drop)
+    entry.update(cpu_s=time.process_time() - cpu0, unit=unit)
+    half = None
+    if vi.closed:
+        half = max(hi - best, best - lo) if vi.improved else 0.5 * (hi - lo)
+    return vi, entry, half
+
+
 def e_e_error(resid, q, J, i_e, i_p, corr, se_log, best, x_of_q, *, threshold, chi2,
               profiled=False, surrogate=False):
     """``E_e``'s error in the Stage II/III fit (docs/inversion_history.md, session 7), in the fit's
@@ -403,16 +426,10 @@ def e_e_error(resid, q, J, i_e, i_p, corr, se_log, best, x_of_q, *, threshold, c
     (``surrogate``), :data:`E_E_MODEL_REL_ERROR` is added in quadrature."""
     entry, warnings, lower_q = None, [], None
     if i_p is not None and not profiled and abs(corr[i_p, i_e]) > VALLEY_CORR:
-        cpu0 = time.process_time()
-        vi = valley_interval(resid, q, J, i_e, threshold=threshold, chi2_min=chi2)
-        lo, hi = x_of_q(vi.lower), x_of_q(vi.upper)
-        entry = {"method": "valley", "lower": lo, "upper": hi, "lower_open": vi.lower_open,
-                 "upper_open": vi.upper_open, "n_evals": vi.n_evals,
-                 "jacobian_stderr": best * LN10 * se_log, "improved": vi.improved,
-                 "at_min": x_of_q(vi.q_min[i_e]), "chi2_drop": vi.chi2_drop,
-                 "cpu_s": time.process_time() - cpu0, "unit": "Pa"}
-        if vi.closed:
-            half = max(hi - best, best - lo) if vi.improved else 0.5 * (hi - lo)
+        vi, entry, half = valley_error(resid, q, J, i_e, best, x_of_q, threshold=threshold,
+                                       chi2=chi2, jacobian_stderr=best * LN10 * se_log,
+                                       unit="Pa", report_min=True)
+        if half is not None:
             se_log = half / (best * LN10)
         if vi.improved:
             warnings.append("the profile of E_e found a better optimum than the fit")
@@ -422,8 +439,7 @@ def e_e_error(resid, q, J, i_e, i_p, corr, se_log, best, x_of_q, *, threshold, c
     return entry, float(se_log), warnings, lower_q
 
 
-def t_c_error(resid, q, J, i_t, i_x, corr, se, span, x_of_q, *, threshold, chi2, snr,
-              snr_min):
+def t_c_error(resid, q, J, i_t, i_x, corr, se, x_of_q, *, threshold, chi2, snr, snr_min):
     """``t_c``'s error (m) where the contact is not measured: ``(profile entry or None, se,
     warnings)``.
 
@@ -435,22 +451,17 @@ def t_c_error(resid, q, J, i_t, i_x, corr, se, span, x_of_q, *, threshold, chi2,
     was [224, 257] nm about 250 nm where the Jacobian said +-9 nm and the truth was 279 nm
     (docs/inversion_history.md, session 14). So there, and where Stage II stands above the noise
     (``snr >= snr_min``: else ``t_c`` is not determined anyway), the error is the half-width of
-    :func:`valley_interval` on ``t_c`` (index ``i_t``, ``i_x`` the shift's; ``span`` m per unit
-    of ``q``), never below the Jacobian's ``se``; below a better point found by the walk, the
+    :func:`valley_interval` on ``t_c`` (index ``i_t``, ``i_x`` the shift's; ``x_of_q`` its
+    value in m), never below the Jacobian's ``se``; below a better point found by the walk, the
     larger distance from the value to an end."""
     if not (abs(corr[i_t, i_x]) > VALLEY_CORR and snr is not None and snr >= snr_min):
         return None, float(se), []
-    cpu0 = time.process_time()
-    vi = valley_interval(resid, q, J, i_t, threshold=threshold, chi2_min=chi2)
-    entry = {"method": "valley", "lower": x_of_q(vi.lower), "upper": x_of_q(vi.upper),
-             "lower_open": vi.lower_open, "upper_open": vi.upper_open, "n_evals": vi.n_evals,
-             "jacobian_stderr": float(se), "improved": vi.improved,
-             "cpu_s": time.process_time() - cpu0, "unit": "m"}
-    warnings = ["the profile of t_c found a better optimum than the fit"] if vi.improved else []
-    if vi.closed:
-        half = (max(vi.upper - q[i_t], q[i_t] - vi.lower) if vi.improved
-                else 0.5 * (vi.upper - vi.lower)) * span
+    vi, entry, half = valley_error(resid, q, J, i_t, x_of_q(q[i_t]), x_of_q,
+                                   threshold=threshold, chi2=chi2, jacobian_stderr=float(se),
+                                   unit="m")
+    if half is not None:
         se = max(float(se), float(half))
+    warnings = ["the profile of t_c found a better optimum than the fit"] if vi.improved else []
     return entry, float(se), warnings
 
 

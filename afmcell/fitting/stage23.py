@@ -387,8 +387,8 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     if "t_c" in free and "dx" in free and sig_c is None and "t_c" not in profiles:
         it = free.index("t_c")       # t_c on the valley with an unmeasured contact
         entry, se_t[it], warn = t_c_error(
-            resid_z, qv, J, it, free.index("dx"), corr, se_t[it], coords["t_c"].span,
-            coords["t_c"].x, threshold=scale, chi2=chi2, snr=snr2, snr_min=STAGE2_SNR_MIN)
+            resid_z, qv, J, it, free.index("dx"), corr, se_t[it], coords["t_c"].x,
+            threshold=scale, chi2=chi2, snr=snr2, snr_min=STAGE2_SNR_MIN)
         if entry:
             prof_out["t_c"] = entry
         warnings.extend(warn)

@@ -287,7 +287,8 @@ def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
     intervals of 1e-5 and 1e-6 on an FE curve where 1e-3 stopped a re-fit 1.3 above its
     minimum and halved that side), warm-started from the previous point
     extrapolated along the valley (secant: the valley's curvature is followed, not its
-    tangent at the optimum). Walked outwards in steps growing by ``growth`` until
+    tangent at the optimum; the first step of a side, with one point only, goes along that
+    tangent, the others' least-squares response to ``target`` in ``J``). Walked outwards in steps growing by ``growth`` until
     ``Delta chi^2 >= threshold`` (at most ``max_steps`` a side); a step that lands above
     4 ``threshold`` is bisected (at most ``max_bisect`` re-fits) until it does not, as a
     profile that bends (a partner at its bound: a wall) would be misread; the crossings are
@@ -334,6 +335,12 @@ def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
                             method="trf", ftol=ftol, xtol=1e-8, diff_step=diff_step)
         return sol.x, float(2.0 * sol.cost)
 
+    # the valley's tangent at the optimum: the others' least-squares response to the target
+    tangent = np.zeros(len(others))
+    Jm = np.asarray(J, dtype=float)
+    if others and Jm.ndim == 2 and Jm.shape[1] == k:
+        sol = np.linalg.lstsq(Jm[:, others], -Jm[:, target], rcond=None)[0]
+        tangent = np.where(np.isfinite(sol), sol, 0.0)
     pts = [(float(q0[target]), c_fit, q0[others].copy())]
     for sign in (-1.0, 1.0):
         bound = lo[target] if sign < 0 else hi[target]
@@ -346,6 +353,8 @@ def valley_interval(resid, q_best, J, target: int, *, threshold: float = 1.0,
             start = prev_u.copy()
             if prev2 is not None:             # secant prediction along the valley
                 start += (prev_u - prev2[1]) * (v - prev_v) / (prev_v - prev2[0])
+            else:                             # the first step: along the tangent
+                start += tangent * (v - prev_v)
             u, cv = refit(v, start)
             pts.append((v, cv, u))
             if cv - c0 >= threshold:

@@ -137,3 +137,28 @@ def test_propagate_steps_one_sided_at_the_edge_of_the_model():
         raise ParameterError("nowhere")
     with pytest.raises(ParameterError):
         propagate(lambda z: 1.0 if z[0] == 0.5 else g(z), [0.5], np.eye(1))
+
+
+def test_noise_only_variance_factors_are_the_weighted_estimates_scatter():
+    """A straight line whose weights hold a model error of 20 % of the signal in quadrature
+    with the noise (as the Stage II/III fit's do): over 6000 noise draws (noise alone) the
+    weighted least-squares slope scatters by the sandwich's factor times the variance the
+    weights state (0.20 here), not by that variance (factor 1) nor by the optimal
+    noise-weighted estimate's (a factor 0.070); with the noise alone in the weights the
+    factor is 1."""
+    rng = np.random.default_rng(3)
+    x = np.linspace(0.0, 1.0, 60)
+    y = 2.0 + 40.0 * x                                # the signal; noise 1
+    sig = np.sqrt(1.0 + (0.2 * y) ** 2)
+    X = np.column_stack([np.ones_like(x), x])
+    J = X / sig[:, None]                              # the weighted residuals' Jacobian
+    fac = ident.noise_only_variance_factors(J, 1.0 / sig ** 2)
+    stated = np.diag(ident.covariance_from_jacobian(J))
+    draws = y + rng.standard_normal((6000, x.size))
+    est = np.linalg.lstsq(J, (draws / sig).T, rcond=None)[0]       # weighted LS, each draw
+    measured = est.var(axis=1, ddof=1) / stated
+    assert fac == pytest.approx(measured, rel=0.08)
+    assert 0.15 < fac[1] < 0.25                       # far from 1 and from the optimal
+    optimal = np.diag(np.linalg.inv(X.T @ X)) / stated
+    assert not np.allclose(optimal, measured, rtol=0.3)
+    assert ident.noise_only_variance_factors(X, np.ones(x.size)) == pytest.approx([1.0, 1.0])

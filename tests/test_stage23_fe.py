@@ -202,13 +202,43 @@ def test_p_with_E_e_fixed_carries_the_stage3_model_error(cacl2):
     assert abs(res.best["p"] / cell_["p"] - 1) < 2 * rel
 
 
+def test_p_statistical_error_with_E_e_fixed_is_the_noise_scatter():
+    """The fit's weights hold the model error (4 % of the force) in quadrature with the noise,
+    and p carries that error again as its own term (p_model_error). Its statistical part is
+    therefore the sandwich's, the weighted estimate's scatter under the noise alone: on 60
+    noise draws of an exact cell-model curve (10 pN, Stage III to 12 nN, E_e fixed) ln p
+    scatters by 0.0065 and the stated part is 0.0061; the weights' own error, used before
+    session 15, was 0.049, 7.5 times the scatter, and fails here."""
+    model = CellModel(c0=MEDIA["cacl2"].c0, R_t=20e-9, half_angle=HALF)
+    tr = dict(t_c=250e-9, N=3e24, p=1.0e5, E_e=100e6, R=350e-9)
+    d = np.linspace(1e-9, 300e-9, 300)
+    F = np.asarray(model(tr, d))
+    ln_p, stat, weighted = [], [], []
+    for s in range(60):
+        Fn = F + np.random.default_rng(100 + s).normal(0, 10e-12, d.size)
+        res = fit_stage23(d, Fn, model, noise=10e-12, starts=1, seed=1,
+                          fix={"E_e": tr["E_e"]}, other_params={"R": tr["R"]},
+                          model_rel_error=0.04, onset=tr["t_c"] - 20e-9, compare=False)
+        pe = res.models["gel"]["p_model_error"]
+        rel = res.verdicts["p"].relative_stderr
+        part = math.sqrt(rel ** 2 - (math.log(10) * pe["model_stderr_log10"]) ** 2)
+        ln_p.append(math.log(res.best["p"]))
+        stat.append(part)
+        weighted.append(part / math.sqrt(pe["noise_only_variance_factor"]))
+    scatter = float(np.std(ln_p, ddof=1))
+    assert 0.75 < scatter / np.median(stat) < 1.33, (scatter, np.median(stat))
+    assert np.median(weighted) > 3 * scatter
+    assert abs(np.mean(ln_p) - math.log(tr["p"])) < 3 * scatter / math.sqrt(60) + 0.01
+
+
 @pytest.mark.slow
 def test_p_model_rel_error_is_the_measured_error_of_p_with_E_e_fixed():
     """profile.P_MODEL_REL_ERROR against p fitted with E_e fixed at the truth on the 76 stored
     full FE runs of the two boxes (10 pN white noise, seed 5). With the Stage III correction
     (cell_model.STAGE3_DELAY, session 12) the 68th percentile of the reported p's |error| is
     3.4 % (42 fitted; median 2.5 %, rms 6.8 %: a tail the E_e error carried to p covers),
-    below the 4 % the model error states, and the intervals cover 93 %. Without the
+    below the 4 % the model error states, and the intervals cover 93 % (89 % of 46 since
+    session 15, p's statistical part the noise's alone). Without the
     correction: 12.9 %, coverage 26 % (46 fitted), and this fails; so does a p that is fitted
     on fewer than a quarter of the runs."""
     from afmcell.fitting.profile import P_MODEL_REL_ERROR

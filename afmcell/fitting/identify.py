@@ -125,6 +125,23 @@ def covariance_from_jacobian(J, *, rcond: float = 1e-13) -> np.ndarray:
     return (V / np.maximum(w, floor)) @ V.T
 
 
+def noise_only_variance_factors(J, share) -> np.ndarray:
+    """Per coordinate, the variance of a weighted least-squares estimate under the noise alone
+    over the variance its weights state: ``diag(A B A) / diag(A)``, ``A = (J^T J)^-1`` (the
+    sandwich), ``B = J^T diag(share) J``. ``J``: the Jacobian of residuals weighted by ``sig``,
+    the noise and a model error in quadrature; ``share``: ``(noise / sig)^2`` per residual row
+    (1 for a prior row). In (0, 1], 1 where ``sig`` is the noise alone: with ``share <= 1``,
+    ``B <= A^-1`` so ``A B A <= A``. A model error that is then carried as its own term is
+    not counted twice."""
+    J = np.asarray(J, dtype=float)
+    share = np.asarray(share, dtype=float)
+    A = covariance_from_jacobian(J)
+    sand = A @ (J.T @ (J * share[:, None])) @ A
+    a = np.diag(A)
+    ok = a > 0
+    return np.where(ok, np.clip(np.diag(sand) / np.where(ok, a, 1.0), 0.0, 1.0), 1.0)
+
+
 def extra_derivative(resid, q, name: str, x: float, h: float, *, log: bool = False):
     """Central difference of the residuals ``resid(q, extra)`` in a physical value ``name``
     given through ``extra``, about ``x`` (in ``ln x`` where ``log``), step ``h``."""

@@ -50,8 +50,9 @@ E_E_MODEL_REL_ERROR = 0.025
 #: fe_box_runs*.npz, 10 pN, 2 noise seeds) was 10.8 % (mean +9.5 %, session 9); with the cell
 #: model's Stage III correction (cell_model.STAGE3_DELAY, session 12) 2.8-3.3 % over the 29-30
 #: reported (mean -1.0 %). ``p`` carries the larger of this and the ``E_e`` error carried to it
-#: (:func:`p_model_error`); on the 330 pipeline curves with ``E_e`` fixed that covers 84 / 88 %
-#: of the two boxes (docs/inversion.md, session 12)
+#: (:func:`p_model_error`); on the 330 pipeline curves with ``E_e`` fixed that covered 84 / 88 %
+#: of the two boxes (session 12); with the statistical part the noise's alone (the sandwich,
+#: ``identify.noise_only_variance_factors``, session 15) 75 / 74 % (docs/inversion.md)
 P_MODEL_REL_ERROR = 0.04
 
 
@@ -476,7 +477,8 @@ def t_c_error(resid, q, J, i_t, i_x, corr, se, x_of_q, *, threshold, chi2, snr, 
 
 def p_model_error(resid, q: Mapping, best: Mapping, se_log: float, *, h: float = 1e-3):
     """``p``'s error (log10 coordinate) with the forward model's Stage III error carried to it:
-    ``(se_log, entry)``.
+    ``(se_log, entry)``. ``se_log`` is its statistical part (with ``E_e`` fixed the noise's
+    alone: the fit's weights already hold a model error, which this adds once).
 
     That error is stated as :data:`E_E_MODEL_REL_ERROR` of ``E_e`` (the 330-curve calibration,
     :func:`e_e_error`). The change of ``ln p`` that reproduces a change of ``ln E_e`` in the fit's

@@ -90,7 +90,8 @@ def fit_one(path: Path, *, use_radius: bool = True, settings: FitSettings | None
                       "relative_stderr": {n: v.get("relative_stderr") for n, v in ident.items()},
                       "flags": {n: v.get("flags") for n, v in ident.items()},
                       "corr_p_E_e": res.correlations.get("p|E_e"),
-                      "profiles": gel.get("profiles", {}), "redchi": gel.get("redchi")}
+                      "profiles": gel.get("profiles", {}), "redchi": gel.get("redchi"),
+                      "p_model_error": gel.get("p_model_error")}
     return row
 
 

@@ -395,7 +395,20 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
     p_entry = None                         # the Stage III model error, carried to p
     if "p" in free and model_rel_error and coords["p"].scale == "log":
         i_p = free.index("p")
-        se_t[i_p], p_entry = p_model_error(resid_q, qbest, best, se_t[i_p])
+        # p carries the model error as its own term (p_model_error): with E_e fixed its
+        # statistical part is the noise's alone (the sandwich), not the weights', which hold
+        # the same model error per point. With E_e free the weights' (conservative) error is
+        # kept: there p sits on the curved p-E_e valley (|r| 0.97-0.99 where it is reported)
+        fac = 1.0
+        if "E_e" not in free:
+            with np.errstate(all="ignore"):
+                m_best = np.asarray(total(best, d), dtype=float) + dl
+            share = np.ones(J.shape[0])
+            share[:d.size] = noise_pt ** 2 / (noise_pt ** 2 + (model_rel_error * m_best) ** 2)
+            fac = float(identify.noise_only_variance_factors(J, share)[i_p])
+        se_t[i_p], p_entry = p_model_error(resid_q, qbest, best, se_t[i_p] * math.sqrt(fac))
+        if p_entry is not None:
+            p_entry["noise_only_variance_factor"] = fac
     # determined combinations
     combos, combo_out = {}, {}
     if "p" in free and "E_e" in free:

@@ -680,3 +680,32 @@ def test_t_c_errors_hold_where_the_contact_is_not_measured(tmp_path):
     assert np.std(z) < 1.2
     assert _covers({"n_fitted": z.size, "coverage_68": float(np.mean(np.abs(z) < 1))})
     assert np.sum(np.abs(z) > 4) <= 1
+
+
+@pytest.mark.slow
+def test_p_errors_with_E_e_known_are_the_scatter(tmp_path):
+    """p with E_e known (--fix-truth E_e) on the stored cells of both boxes, two noise draws
+    each (box 1 seeds 1, 101; high N 2, 201; 152 curves). p's statistical part is the noise's
+    alone (the sandwich; the fit's weights hold the model error, which p carries once as its
+    own term). Measured (docs/inversion.md, limitation 3, session 15): 45 fitted, pull
+    standard deviation 1.00, 80 % covered; with the weights' error (session 14) 36 fitted,
+    0.63, 89 %: that fails here. Over the 330-curve draws and 240 held-out curves: 277
+    fitted, 69 % covered."""
+    from afmcell.fitting import synth_fe
+    if not HIGH_N_RUNS.exists():
+        pytest.skip("tests/data/fe_box_runs_highN.npz is not present")
+    z, errs = [], []
+    for box, n, seed, runs, noise_seeds in ((True, 25, 1, BOX_RUNS, (1, 101)),
+                                            ("high-n", 13, 2, HIGH_N_RUNS, (2, 201))):
+        for ns in noise_seeds:
+            out = tmp_path / f"{seed}_{ns}"
+            synth_fe.generate_fe(out, n=n, seed=seed, box=box, from_runs=runs, noise_seed=ns)
+            res = recovery.run_recovery(out, fix_truth=("E_e",))
+            z += _z(res, "p")
+            errs += [abs(r["params"]["p"]["rel_error"]) for r in res["rows"]
+                     if r["params"].get("p", {}).get("status") == "fitted"]
+    z = np.asarray(z)
+    assert z.size >= 38, z.size
+    assert 0.8 < np.std(z) < 1.25, np.std(z)
+    assert np.median(errs) < 0.10
+    assert np.sum(np.abs(z) > 3) <= 1

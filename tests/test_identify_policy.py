@@ -143,7 +143,7 @@ def test_valley_interval_of_E_e_is_the_profile(seed):
 def test_surrogate_model_error_on_E_e_is_added_in_quadrature():
     """With a forward model that has an error (the FE surrogate: model_rel_error > 0), E_e's
     relative error gets the surrogate's own 5 % on E_e in quadrature; a closed form does not."""
-    from afmcell.fitting.profile import E_E_MODEL_REL_ERROR
+    from afmcell.fitting.valley import E_E_MODEL_REL_ERROR
     d, f = _data(4, 10e-12, eps=1.0)
     model = functools.partial(toy_valley, eps=1.0)
     kw = dict(noise=10e-12, starts=2, seed=0, fix={"t_c": T_C, "N": N_C}, compare=False)

@@ -109,7 +109,7 @@ def test_p_model_error_is_the_least_squares_ratio_of_the_residual_derivatives():
     E_E_MODEL_REL_ERROR (in log10) in quadrature with its own error; a p that the residuals do
     not depend on leaves the error as it was."""
     import math
-    from afmcell.fitting.profile import E_E_MODEL_REL_ERROR, P_MODEL_REL_ERROR, p_model_error
+    from afmcell.fitting.valley import E_E_MODEL_REL_ERROR, P_MODEL_REL_ERROR, p_model_error
     rng = np.random.default_rng(1)
     a, b, c = rng.normal(size=50), rng.normal(size=50), rng.normal(size=50)
     best = {"E_e": 1e8, "p": 5e4}

@@ -654,7 +654,7 @@ def test_t_c_errors_hold_where_the_contact_is_not_measured(tmp_path):
     """High-N CaCl2 (no Stage I: the contact is the onset of force, a uniform range behind it),
     E_e known, four noise draws of the 13 stored cells. t_c lies on a valley with the contact
     shift and its profile is skewed where Stage II stands a few noise rms high; its error is
-    the valley profile's half-width (profile.t_c_error). Measured (docs/inversion.md,
+    the valley profile's half-width (valley.t_c_error). Measured (docs/inversion.md,
     "Uncertainty", session 14; the 330-curve draws): pull standard deviation 1.39 / 1.42 with
     the Jacobian's error, 1.02 / 0.96 with the profile's. Here: 38 fitted, pull standard
     deviation 1.03, 79 % covered, one beyond 3 errors (the Jacobian's error: 1.54)."""

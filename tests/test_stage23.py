@@ -649,7 +649,7 @@ def test_free_double_layer_baseline_recovers_the_amplitude_under_a_residual_base
 def test_unmeasured_contact_gives_t_c_the_valley_profile_error():
     """A contact taken as a uniform range and a weak Stage II (about 5x the noise): t_c sits on
     its valley with the contact shift, so its error is the profile's half-width along that
-    valley (profile.t_c_error), never below the Jacobian's. The valley walk's interval is
+    valley (valley.t_c_error), never below the Jacobian's. The valley walk's interval is
     checked against lmfit's profile (profile_interval, an independent implementation: every
     other parameter re-fitted by lmfit at each step)."""
     cell = dict(TRUE, N=3e23)

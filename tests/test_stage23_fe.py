@@ -186,7 +186,7 @@ def test_p_with_E_e_fixed_carries_the_stage3_model_error(cacl2):
     flagged (over the 15 % to which it is reported), and its best value lies within 2 of its
     widened errors of the truth. Carried as P_MODEL_REL_ERROR alone, 2-3 of 60 fits of the
     stored runs had p 27-34 % off at z > 3 (session 12)."""
-    from afmcell.fitting.profile import E_E_MODEL_REL_ERROR
+    from afmcell.fitting.valley import E_E_MODEL_REL_ERROR
     cell_, run, model = cacl2
     d, F, Fn, noise = _from_run(run, seed=5)
     res = fit_stage23(d, Fn, model, noise=noise, starts=2, seed=2, fix={"E_e": cell_["E_e"]},
@@ -233,7 +233,7 @@ def test_p_statistical_error_with_E_e_fixed_is_the_noise_scatter():
 
 @pytest.mark.slow
 def test_p_model_rel_error_is_the_measured_error_of_p_with_E_e_fixed():
-    """profile.P_MODEL_REL_ERROR against p fitted with E_e fixed at the truth on the 76 stored
+    """valley.P_MODEL_REL_ERROR against p fitted with E_e fixed at the truth on the 76 stored
     full FE runs of the two boxes (10 pN white noise, seed 5). With the Stage III correction
     (cell_model.STAGE3_DELAY, session 12) the 68th percentile of the reported p's |error| is
     3.4 % (42 fitted; median 2.5 %, rms 6.8 %: a tail the E_e error carried to p covers),
@@ -241,7 +241,7 @@ def test_p_model_rel_error_is_the_measured_error_of_p_with_E_e_fixed():
     session 15, p's statistical part the noise's alone). Without the
     correction: 12.9 %, coverage 26 % (46 fitted), and this fails; so does a p that is fitted
     on fewer than a quarter of the runs."""
-    from afmcell.fitting.profile import P_MODEL_REL_ERROR
+    from afmcell.fitting.valley import P_MODEL_REL_ERROR
     from afmcell.fitting.synth_fe import load_runs
     errs, covered = [], []
     for name in ("fe_box_runs.npz", "fe_box_runs_highN.npz"):

@@ -35,8 +35,8 @@ from ..errors import ConvergenceError, InputError, ParameterError
 from ..params import PARAMS
 from . import _dl_free, identify
 from .model_compare import compare_stage2
-from .profile import (E_E_MODEL_REL_ERROR, VALLEY_RESTART_DROP, e_e_error, p_model_error,
-                      profile_interval, t_c_error)
+from .profile import profile_interval
+from .valley import E_E_MODEL_REL_ERROR, VALLEY_RESTART_DROP, e_e_error, p_model_error, t_c_error
 from .results import CurveData, ParamResult
 
 NAMES = ("t_c", "N", "p", "E_e")

@@ -202,6 +202,35 @@ def test_p_with_E_e_fixed_carries_the_stage3_model_error(cacl2):
     assert abs(res.best["p"] / cell_["p"] - 1) < 2 * rel
 
 
+def test_t_c_on_the_p_E_e_valley_gets_its_profile_error(tmp_path):
+    """A box-1 Milli-Q cell rewritten from its stored full FE run (seed 1, milliq_021: t_c 160
+    nm, N 4.6e22, E_e 175 MPa, p 289 kPa), E_e free: |r(t_c, E_e)| 0.95, so t_c's error is its
+    profile along the valley (valley.t_c_e_e_error). That interval, [159.06, 160.62] nm,
+    agrees with lmfit's profile (every other parameter re-fitted by lmfit, an independent
+    implementation) to 0.05 nm; the Jacobian's linear marginal said +-2.40 nm. The truth,
+    160.34 nm, lies inside."""
+    from afmcell.fitting import synth_fe
+    from afmcell.fitting.pipeline import fit_file
+    from afmcell.fitting.synth import load_truth
+    synth_fe.generate_fe(tmp_path, n=25, seed=1, box=True, conditions=("milliq",),
+                         from_runs=ROOT / "tests" / "data" / "fe_box_runs.npz")
+    f = tmp_path / "milliq" / "milliq_021.csv"
+    truth = load_truth(f)
+    st = FitSettings().with_(cell_radius=truth["parameters"]["R"]["value"])
+    r = next(fit_file(f, st))
+    tc, entry = r.parameters["t_c"], r.models["gel"]["profiles"]["t_c"]
+    assert tc.status == "fitted" and entry["method"] == "valley"
+    assert abs(r.correlations["t_c|E_e"]) > 0.9
+    assert tc.stderr < 0.5 * entry["jacobian_stderr"]
+    ref = next(fit_file(f, st.with_(stage23_profile=True)))
+    prof = ref.models["gel"]["profiles"]["t_c"]
+    assert "method" not in prof and prof["status"] == "ok"      # lmfit's, not the walk's
+    half = 0.5 * (prof["upper"] - prof["lower"])
+    assert abs(entry["lower"] - prof["lower"]) < 0.15 * half
+    assert abs(entry["upper"] - prof["upper"]) < 0.15 * half
+    assert abs(tc.value - truth["contact_model"]["t_c"]) < 2 * tc.stderr
+
+
 def test_p_statistical_error_with_E_e_fixed_is_the_noise_scatter():
     """The fit's weights hold the model error (4 % of the force) in quadrature with the noise,
     and p carries that error again as its own term (p_model_error). Its statistical part is

@@ -36,7 +36,8 @@ from ..params import PARAMS
 from . import _dl_free, identify
 from .model_compare import compare_stage2
 from .profile import profile_interval
-from .valley import E_E_MODEL_REL_ERROR, VALLEY_RESTART_DROP, e_e_error, p_model_error, t_c_error
+from .valley import (E_E_MODEL_REL_ERROR, VALLEY_RESTART_DROP, e_e_error, p_model_error,
+                     t_c_e_e_error, t_c_error)
 from .results import CurveData, ParamResult
 
 NAMES = ("t_c", "N", "p", "E_e")
@@ -389,6 +390,16 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         entry, se_t[it], warn = t_c_error(
             resid_z, qv, J, it, free.index("dx"), corr, se_t[it], coords["t_c"].x,
             threshold=scale, chi2=chi2, snr=snr2, snr_min=STAGE2_SNR_MIN)
+        if entry:
+            prof_out["t_c"] = entry
+        warnings.extend(warn)
+    if "t_c" in free and "E_e" in free and "t_c" not in prof_out and "t_c" not in profiles:
+        it = free.index("t_c")       # t_c on the p-E_e valley: its profile there
+        naive = math.sqrt(max(identify.covariance_from_jacobian(J)[it, it], 0.0) * scale) \
+            * coords["t_c"].span
+        entry, se_t[it], warn = t_c_e_e_error(
+            resid_z, qv, J, it, free.index("E_e"), corr, se_t[it], naive, coords["t_c"].x,
+            threshold=scale, chi2=chi2)
         if entry:
             prof_out["t_c"] = entry
         warnings.extend(warn)

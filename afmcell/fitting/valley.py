@@ -24,6 +24,11 @@ from .profile import crossing
 #: |r(p, E_e)| above which the Stage II/III fit reports ``E_e``'s error from
 #: :func:`valley_interval` instead of the Jacobian's linear marginal (docs/inversion.md)
 VALLEY_CORR = 0.99
+#: |r(t_c, E_e)| above which, with ``E_e`` free, the Stage II/III fit reports ``t_c``'s error
+#: from its profile along the valley (:func:`t_c_e_e_error`): with 0.8, 15 % of the 900 study
+#: fits, box 1's ``t_c`` covers 71 / 71 / 82 % (77 / 79 / 89 % with the Jacobian's error), and
+#: the high-``N`` box's 70 / 72 / 72 % (75 / 74 / 73 %) (docs/inversion.md, session 15)
+T_C_E_E_CORR = 0.8
 #: the drop in chi-square (in units of the error scale) below the fit's optimum, seen by the
 #: E_e valley walk, above which the Stage II/III fit is restarted from the walk's lowest point:
 #: 0.25, a minimum half a standard error away along the valley (0.1 in sessions 8-11; with the
@@ -274,6 +279,30 @@ def t_c_error(resid, q, J, i_t, i_x, corr, se, x_of_q, *, threshold, chi2, snr, 
                                    unit="m")
     if half is not None:
         se = max(float(se), float(half))
+    warnings = ["the profile of t_c found a better optimum than the fit"] if vi.improved else []
+    return entry, float(se), warnings
+
+
+def t_c_e_e_error(resid, q, J, i_t, i_e, corr, se, se_naive, x_of_q, *, threshold, chi2):
+    """``t_c``'s error (m) where ``E_e`` is free and ``|r(t_c, E_e)| > T_C_E_E_CORR``:
+    ``(profile entry or None, se, warnings)``.
+
+    There ``t_c`` shares the curved ``p``-``E_e`` valley, and the Jacobian's linear marginal
+    overstates its error: on the 330 FE-made curves and 240 held-out ones box 1's ``t_c``
+    covered 77 / 79 / 89 % (pull standard deviation 0.92 / 0.81 / 0.76), and where ``|r|`` was
+    above 0.93 its profile was 2-4 times narrower than the Jacobian said (docs/inversion.md,
+    session 15). The profile's half-width (:func:`valley_interval` on index ``i_t``; ``i_e``
+    is ``E_e``'s) replaces the Jacobian's part ``se_naive`` of the error ``se`` (both in m);
+    what the marginalised nuisances add to it (``se^2 - se_naive^2``) is kept. An open side
+    keeps ``se``; below a better point found by the walk, the larger distance from the value
+    to an end."""
+    if not abs(corr[i_t, i_e]) > T_C_E_E_CORR:
+        return None, float(se), []
+    vi, entry, half = valley_error(resid, q, J, i_t, x_of_q(q[i_t]), x_of_q,
+                                   threshold=threshold, chi2=chi2, jacobian_stderr=float(se),
+                                   unit="m")
+    if half is not None:
+        se = math.sqrt(half ** 2 + max(float(se) ** 2 - float(se_naive) ** 2, 0.0))
     warnings = ["the profile of t_c found a better optimum than the fit"] if vi.improved else []
     return entry, float(se), warnings
 

@@ -162,3 +162,6 @@ def test_noise_only_variance_factors_are_the_weighted_estimates_scatter():
     optimal = np.diag(np.linalg.inv(X.T @ X)) / stated
     assert not np.allclose(optimal, measured, rtol=0.3)
     assert ident.noise_only_variance_factors(X, np.ones(x.size)) == pytest.approx([1.0, 1.0])
+    bad = (1.0 / sig ** 2).copy()
+    bad[3] = np.nan                                   # a non-finite model force: no factor
+    assert list(ident.noise_only_variance_factors(J, bad)) == [1.0, 1.0]

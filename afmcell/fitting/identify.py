@@ -132,13 +132,16 @@ def noise_only_variance_factors(J, share) -> np.ndarray:
     the noise and a model error in quadrature; ``share``: ``(noise / sig)^2`` per residual row
     (1 for a prior row). In (0, 1], 1 where ``sig`` is the noise alone: with ``share <= 1``,
     ``B <= A^-1`` so ``A B A <= A``. A model error that is then carried as its own term is
-    not counted twice."""
+    not counted twice. Where it cannot be formed (a non-finite ``share`` or Jacobian, a null
+    variance) the factor is 1: the weights' error stands."""
     J = np.asarray(J, dtype=float)
     share = np.asarray(share, dtype=float)
+    if not (np.all(np.isfinite(J)) and np.all(np.isfinite(share))):
+        return np.ones(J.shape[1])
     A = covariance_from_jacobian(J)
     sand = A @ (J.T @ (J * share[:, None])) @ A
     a = np.diag(A)
-    ok = a > 0
+    ok = (a > 0) & np.isfinite(np.diag(sand))
     return np.where(ok, np.clip(np.diag(sand) / np.where(ok, a, 1.0), 0.0, 1.0), 1.0)
 
 

@@ -37,7 +37,8 @@ from . import _validity
 from ._validity import K_II_VALID, S_VALID  # noqa: F401 (re-exported)
 from ._verdicts import (MODEL, REDCHI_OK, SEPARATION_CORR, _all_nd, _bounds, _nd,  # noqa: F401
                         _separability, _strain_validity, _wall_validity, _with_stiffness)
-from .stage23 import DEFAULT_BOX, NAMES, _coords, fit_stage23
+from .box import DEFAULT_BOX, NAMES, _coords
+from .stage23 import fit_stage23
 
 MIN_POINTS = 20
 #: the FE's capsule film (fe/scenes.py DEFAULT_FILM): the model's Stage III begins at t_c - h_f,

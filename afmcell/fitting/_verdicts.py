@@ -10,7 +10,7 @@ from ..params import PARAMS
 from . import _validity
 from .cell_model import CAPSULE_LABEL
 from .results import ParamResult
-from .stage23 import DEFAULT_BOX, NAMES, at_bound
+from .box import DEFAULT_BOX, NAMES, at_bound
 
 #: p and E_e count as separated (by the curvature of Stage III, a second feature beside its
 #: slope) only when their correlation stays below SEPARATION_CORR and the model fits the

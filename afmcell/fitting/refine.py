@@ -6,7 +6,8 @@ from typing import Callable
 
 import numpy as np
 
-from .stage23 import DEFAULT_BOX, NAMES, NUISANCE, Stage23Result, at_bound, fit_stage23
+from .box import DEFAULT_BOX, NAMES, at_bound
+from .stage23 import NUISANCE, Stage23Result, fit_stage23
 
 
 def refine_stage23(depth, force, first: Stage23Result, forward: Callable, *, noise: float,

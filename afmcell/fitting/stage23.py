@@ -195,6 +195,9 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
         out.update({n: coords[n].x(qvals[n]) for n in free})
         return out
 
+    def variance(m):       # per point: the noise, and the forward model's own (measured)
+        return noise_pt ** 2 + (model_rel_error * m) ** 2     # relative error in quadrature
+
     def resid_q(qvals, extra: Mapping | None = None) -> np.ndarray:
         try:
             with np.errstate(all="ignore"):
@@ -206,9 +209,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
                 m = np.asarray(total(prm, d), dtype=float) + dl + lvl
         except (ParameterError, ConvergenceError):      # outside the table, a failed run
             return np.full(d.size + (sig_c is not None) + (a_prior is not None), BAD_RESIDUAL)
-        # the forward model's own (measured) relative error, in quadrature with the noise
-        sig = np.sqrt(noise_pt ** 2 + (model_rel_error * m) ** 2) if model_rel_error \
-            else noise_pt
+        sig = np.sqrt(variance(m)) if model_rel_error else noise_pt
         r = (f - m) / sig
         if sig_c is not None:                          # the contact's Gaussian prior
             r = np.append(r, coords["dx"].x(qvals["dx"]) / sig_c)
@@ -353,7 +354,7 @@ def fit_stage23(depth, force, model: Callable, *, noise: float, box: Mapping | N
             with np.errstate(all="ignore"):
                 m_best = np.asarray(total(best, d), dtype=float) + dl
             share = np.ones(J.shape[0])
-            share[:d.size] = noise_pt ** 2 / (noise_pt ** 2 + (model_rel_error * m_best) ** 2)
+            share[:d.size] = noise_pt ** 2 / variance(m_best)
             fac = float(identify.noise_only_variance_factors(J, share)[i_p])
         se_t[i_p], p_entry = p_model_error(resid_q, qbest, best, se_t[i_p] * math.sqrt(fac))
         if p_entry is not None:

@@ -274,13 +274,21 @@ def t_c_error(resid, q, J, i_t, i_x, corr, se, x_of_q, *, threshold, chi2, snr, 
     larger distance from the value to an end."""
     if not (abs(corr[i_t, i_x]) > VALLEY_CORR and snr is not None and snr >= snr_min):
         return None, float(se), []
+    entry, half, warnings = _t_c_walk(resid, q, J, i_t, se, x_of_q, threshold, chi2)
+    if half is not None:
+        se = max(float(se), float(half))
+    return entry, float(se), warnings
+
+
+def _t_c_walk(resid, q, J, i_t, se, x_of_q, threshold, chi2):
+    """:func:`valley_error` on ``t_c`` (m): ``(entry, half, warnings)``, for
+    :func:`t_c_error` and :func:`t_c_e_e_error`, which combine ``half`` with ``se`` each
+    their own way."""
     vi, entry, half = valley_error(resid, q, J, i_t, x_of_q(q[i_t]), x_of_q,
                                    threshold=threshold, chi2=chi2, jacobian_stderr=float(se),
                                    unit="m")
-    if half is not None:
-        se = max(float(se), float(half))
     warnings = ["the profile of t_c found a better optimum than the fit"] if vi.improved else []
-    return entry, float(se), warnings
+    return entry, half, warnings
 
 
 def t_c_e_e_error(resid, q, J, i_t, i_e, corr, se, se_naive, x_of_q, *, threshold, chi2):
@@ -298,12 +306,9 @@ def t_c_e_e_error(resid, q, J, i_t, i_e, corr, se, se_naive, x_of_q, *, threshol
     to an end."""
     if not abs(corr[i_t, i_e]) > T_C_E_E_CORR:
         return None, float(se), []
-    vi, entry, half = valley_error(resid, q, J, i_t, x_of_q(q[i_t]), x_of_q,
-                                   threshold=threshold, chi2=chi2, jacobian_stderr=float(se),
-                                   unit="m")
+    entry, half, warnings = _t_c_walk(resid, q, J, i_t, se, x_of_q, threshold, chi2)
     if half is not None:
         se = math.sqrt(half ** 2 + max(float(se) ** 2 - float(se_naive) ** 2, 0.0))
-    warnings = ["the profile of t_c found a better optimum than the fit"] if vi.improved else []
     return entry, float(se), warnings
 
 
